@@ -1,0 +1,30 @@
+"""The ``centerloc3d`` command line. Each command group lives in its own module."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import calib
+
+GROUPS = {"calib": calib}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="centerloc3d", description="Monocular 3D vehicle localisation for roadside cameras.")
+    sub = parser.add_subparsers(dest="group", required=True)
+    for name, module in GROUPS.items():
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, FileNotFoundError) as exc:  # data and config errors: one line, no traceback
+        print(f"centerloc3d: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

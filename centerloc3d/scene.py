@@ -1,0 +1,215 @@
+"""Scene configs (``scenes/*.yaml``): one schema for the camera, the road, the traffic and the look.
+
+A scene is what the generator renders and what prediction can take its
+camera from. Loading refuses unknown keys, wrong types and impossible values
+(focal <= 0, lanes < 1, a region the camera cannot see) with one line naming
+the file and the key. Angles of the camera are radians, lengths metres;
+appearance angles are degrees. ``[low, high]`` ranges are sampled per frame.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config_schema import ConfigError, Range, build, load_yaml, spec
+from .geometry import CameraModel
+
+VEHICLE_TYPES = ("Car", "Truck", "Bus")
+
+
+@dataclass(frozen=True)
+class CameraSection:
+    """The camera: the paper's parameters, or ``calib_file`` (official XML / BrnoCompSpeed JSON, relative to the scene file)."""
+
+    image_size: tuple[int, ...] = field(metadata=spec(gt=0, length=2))
+    focal: float | None = field(default=None, metadata=spec(gt=0, doc="px"))
+    tilt: float | None = field(default=None, metadata=spec(gt=-math.pi / 2, lt=math.pi / 2, doc="rad, > 0 looks down"))
+    pan: float | None = field(default=None, metadata=spec(gt=-math.pi / 2, lt=math.pi / 2, doc="rad"))
+    height: float | None = field(default=None, metadata=spec(gt=0, doc="m"))
+    principal_point: tuple[float, ...] | None = field(default=None, metadata=spec(length=2))
+    roll: float = field(default=0.0, metadata=spec(gt=-math.pi / 4, lt=math.pi / 4))
+    calib_file: str | None = None
+
+    def check(self):
+        given = [k for k in ("focal", "tilt", "pan", "height") if getattr(self, k) is not None]
+        if self.calib_file is None and len(given) != 4:
+            missing = sorted({"focal", "tilt", "pan", "height"} - set(given))
+            raise ValueError(f"give focal, tilt, pan and height, or calib_file (missing: {', '.join(missing)})")
+        if self.calib_file is not None and given:
+            raise ValueError(f"give either calib_file or the parameters ({', '.join(given)}), not both")
+
+
+@dataclass(frozen=True)
+class RegionSection:
+    """The region of interest ``D_r`` on the road (paper section 5.2)."""
+
+    along: float = field(metadata=spec(gt=0, doc="D_ry, m along the road"))
+    across: float = field(metadata=spec(gt=0, doc="D_rx, m across the road"))
+    start: float | None = field(default=None, metadata=spec(ge=0, doc="y of the near edge (m); default: where the image bottom meets the road"))
+    center_x: float | None = field(default=None, metadata=spec(doc="x of the region's centre line (m); default: the road's centre"))
+
+
+@dataclass(frozen=True)
+class Carriageway:
+    """Lanes with one direction of travel. ``offset`` is the x (m) of its left edge seen from the camera."""
+
+    lanes: int = field(metadata=spec(ge=1, le=8))
+    direction: str = field(metadata=spec(choices=("away", "toward"), doc="away = +y"))
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class MarkingsSection:
+    line_width: float = field(default=0.15, metadata=spec(gt=0, le=1))
+    dash_length: float = field(default=3.0, metadata=spec(gt=0))
+    gap_length: float = field(default=9.0, metadata=spec(gt=0))
+
+
+@dataclass(frozen=True)
+class RoadSection:
+    carriageways: tuple[Carriageway, ...]
+    lane_width: float = field(default=3.5, metadata=spec(gt=1.5, le=6))
+    shoulder: float = field(default=2.0, metadata=spec(ge=0, le=10))
+    markings: MarkingsSection = field(default_factory=MarkingsSection)
+    barriers: bool = True
+    terrain: str = field(default="grass", metadata=spec(choices=("grass", "urban")))
+
+    def check(self):
+        if not self.carriageways:
+            raise ValueError("carriageways: at least one carriageway is needed")
+        spans = sorted((c.offset, c.offset + c.lanes * self.lane_width) for c in self.carriageways)
+        for (a0, a1), (b0, b1) in zip(spans, spans[1:]):
+            if b0 < a1 - 1e-9:
+                raise ValueError(f"carriageways overlap: [{a0}, {a1}] and [{b0}, {b1}] m")
+
+    @property
+    def extent_x(self) -> tuple[float, float]:
+        """x range (m) of the driveable road."""
+        lo = min(c.offset for c in self.carriageways)
+        hi = max(c.offset + c.lanes * self.lane_width for c in self.carriageways)
+        return lo, hi
+
+    def lane_centers(self) -> list[tuple[float, int]]:
+        """``(x_centre, direction)`` of every lane, direction +1 away (+y), -1 toward."""
+        out = []
+        for c in self.carriageways:
+            d = 1 if c.direction == "away" else -1
+            out += [(c.offset + (i + 0.5) * self.lane_width, d) for i in range(c.lanes)]
+        return out
+
+
+@dataclass(frozen=True)
+class TrafficSection:
+    vehicles: Range = field(default_factory=lambda: Range(4, 12), metadata=spec(ge=0, le=200))
+    congestion: Range = field(default_factory=lambda: Range(0.0, 0.5), metadata=spec(ge=0, le=1, doc="0 free flow, 1 queues"))
+    min_gap: float = field(default=2.0, metadata=spec(ge=0, doc="m between consecutive vehicles"))
+    yaw_std: float = field(default=0.0, metadata=spec(ge=0, le=0.3, doc="rad; 0 = the paper's yaw-0 assumption"))
+    lateral_std: float = field(default=0.2, metadata=spec(ge=0, le=1, doc="m around the lane centre"))
+    mix: dict[str, float] = field(default_factory=lambda: {"Car": 0.88, "Truck": 0.04, "Bus": 0.08},
+                                  metadata=spec(ge=0, choices=VEHICLE_TYPES))
+    style: str = field(default="box", metadata=spec(choices=("box", "shaped")))
+    visibility_threshold: float = field(default=0.1, metadata=spec(ge=0, le=1))
+
+    def check(self):
+        if sum(self.mix.values()) <= 0:
+            raise ValueError("traffic.mix: the type weights sum to 0")
+
+
+@dataclass(frozen=True)
+class AppearanceSection:
+    sun_elevation: Range = field(default_factory=lambda: Range(20, 70), metadata=spec(ge=0, le=90, doc="deg"))
+    sun_azimuth: Range = field(default_factory=lambda: Range(0, 360), metadata=spec(ge=-360, le=720, doc="deg"))
+    sun_intensity: Range = field(default_factory=lambda: Range(2.5, 4.0), metadata=spec(ge=0))
+    ambient: Range = field(default_factory=lambda: Range(0.25, 0.45), metadata=spec(ge=0, le=1))
+    shadows: bool = False
+    noise_std: Range = field(default_factory=lambda: Range(0.0, 3.0), metadata=spec(ge=0, le=50, doc="grey levels"))
+    blur: Range = field(default_factory=lambda: Range(0.0, 0.7), metadata=spec(ge=0, le=5, doc="Gaussian sigma, px"))
+    exposure: Range = field(default_factory=lambda: Range(0.9, 1.1), metadata=spec(gt=0, le=3))
+    jpeg_quality: Range = field(default_factory=lambda: Range(85, 95), metadata=spec(ge=10, le=100))
+
+
+@dataclass(frozen=True)
+class BackgroundSection:
+    """A real background plate (and road mask) to render over, paths relative to the scene file."""
+
+    plate: str | None = None
+    road_mask: str | None = None
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    name: str
+    camera: CameraSection
+    region: RegionSection
+    road: RoadSection
+    description: str = ""
+    traffic: TrafficSection = field(default_factory=TrafficSection)
+    appearance: AppearanceSection = field(default_factory=AppearanceSection)
+    background: BackgroundSection = field(default_factory=BackgroundSection)
+    source: str = field(default="", compare=False, metadata=spec(doc="file the scene was read from (set by the loader)"))
+
+    def camera_model(self) -> CameraModel:
+        """The scene's :class:`CameraModel` (from the parameters or the calibration file)."""
+        cam = self.camera
+        if cam.calib_file is None:
+            return CameraModel(cam.focal, cam.tilt, cam.pan, cam.height, cam.image_size, cam.principal_point, cam.roll)
+        from .io.calib_files import read_camera_file
+
+        path = Path(self.source).parent / cam.calib_file if self.source else Path(cam.calib_file)
+        return read_camera_file(path, cam.image_size)
+
+    def region_bounds(self, camera: CameraModel | None = None) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)`` of the region of interest (m)."""
+        camera = camera or self.camera_model()
+        start = self.region.start
+        if start is None:
+            w, h = camera.image_size
+            start = max(float(camera.backproject([[w / 2.0, h - 1.0]], 0.0)[0, 1]), 0.0)
+        cx = self.region.center_x
+        if cx is None:
+            lo, hi = self.road.extent_x
+            cx = 0.5 * (lo + hi)
+        return cx - self.region.across / 2, cx + self.region.across / 2, start, start + self.region.along
+
+    def config_hash(self) -> str:
+        """SHA-256 of the scene's content (not of its file name)."""
+        data = asdict(self)
+        data.pop("source", None)
+        return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def load_scene(path) -> SceneConfig:
+    """Read and validate a scene YAML. Raises :class:`ConfigError` (one line: file and key)."""
+    path = Path(path)
+    data = load_yaml(path)
+    data.setdefault("name", path.stem)
+    data["source"] = str(path)
+    scene = build(SceneConfig, data, path)
+    try:
+        camera = scene.camera_model()
+    except (ValueError, OSError) as exc:
+        raise ConfigError(path, "camera", str(exc)) from None
+    _check_region_visible(scene, camera, path)
+    return scene
+
+
+def _check_region_visible(scene: SceneConfig, camera: CameraModel, path) -> None:
+    try:
+        x0, x1, y0, y1 = scene.region_bounds(camera)
+    except ValueError as exc:
+        raise ConfigError(path, "region", f"cannot place the region: {exc}") from None
+    xs, ys = np.meshgrid(np.linspace(x0, x1, 9), np.linspace(y0, y1, 17))
+    pts = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], -1)
+    from .geometry import project_points
+
+    uv, depth = project_points(camera.P, pts, return_depth=True)
+    w, h = camera.image_size
+    inside = (depth > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    if inside.mean() < 0.1:
+        raise ConfigError(path, "region", f"the camera sees only {100 * inside.mean():.0f} % of the region "
+                          f"x [{x0:.1f}, {x1:.1f}] m, y [{y0:.1f}, {y1:.1f}] m (at least 10 % must be in view)")

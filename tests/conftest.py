@@ -1,0 +1,53 @@
+"""Shared fixtures: the real reference files and the paper's five scenes (DESIGN.md section 7)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+REFERENCE_DIR = Path(__file__).parents[1].parent / "shared" / "reference"
+
+# DESIGN.md section 7 (paper Table 4): f (px), tilt (rad), pan (rad), h (m), image (w, h)
+PAPER_SCENES = {
+    "A": (2878.13, 0.17874, 0.26604, 10.11908, (1920, 1080)),
+    "B": (3994.17, 0.15717, 0.35346, 8.07100, (1920, 1080)),
+    "C": (3384.25, 0.26295, -0.24869, 8.12649, (1920, 1080)),
+    "D": (3743.78, 0.11225, -0.07516, 7.35340, (1080, 720)),
+    "E": (1142.26, 0.33372, 0.14387, 7.16644, (1080, 720)),
+}
+
+
+@pytest.fixture(scope="session")
+def reference_dir() -> Path:
+    """``shared/reference`` beside the repository root; tests using it skip when it is absent."""
+    if not REFERENCE_DIR.is_dir():
+        pytest.skip(f"real reference files not found at {REFERENCE_DIR} (expected ../shared/reference beside the repo root)")
+    return REFERENCE_DIR
+
+
+@pytest.fixture(scope="session")
+def svld3d_dir(reference_dir) -> Path:
+    path = reference_dir / "svld3d"
+    if not path.is_dir():
+        pytest.skip(f"SVLD-3D reference excerpt not found at {path}")
+    return path
+
+
+@pytest.fixture(scope="session")
+def paper_scenes() -> dict:
+    """``{name: (focal px, tilt rad, pan rad, height m, (width, height) px)}`` of the paper's scenes."""
+    return dict(PAPER_SCENES)
+
+
+@pytest.fixture
+def scene_camera(paper_scenes):
+    """Factory: the :class:`CameraModel` of a paper scene by name."""
+    from centerloc3d.geometry import CameraModel
+
+    def make(name: str, **overrides):
+        f, tilt, pan, h, size = paper_scenes[name]
+        args = dict(focal=f, tilt=tilt, pan=pan, height=h, image_size=size)
+        args.update(overrides)
+        return CameraModel(**args)
+
+    return make
