@@ -6,8 +6,8 @@ region: {along: 80, across: 10}
 road:
   lane_width: 3.25
   carriageways:
-    - {lanes: 2, direction: away, offset: -6.5}
-    - {lanes: 2, direction: toward, offset: 0.3}
+    - {lanes: 2, direction: away, offset: -7.5}
+    - {lanes: 2, direction: toward, offset: -0.7}
   shoulder: 1.0
   barriers: false
   terrain: urban

@@ -2,7 +2,7 @@
 name: edge_steep_tilt
 description: Edge case - steep tilt over the road
 camera: {focal: 1400.0, tilt: 0.9, pan: 0.05, height: 9.0, image_size: [1920, 1080]}
-region: {along: 25, across: 15}
+region: {along: 14, across: 15}
 road:
   carriageways:
     - {lanes: 2, direction: toward, offset: -7.0}

@@ -1,0 +1,108 @@
+"""One synthetic frame: traffic, world, light, rendering, camera effects and exact labels.
+
+Frame ``i`` of ``(scene, seed)`` depends only on the scene config, the seed
+and ``i``: its random streams are children of ``SeedSequence([seed, i])``.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from centerloc3d.geometry import CameraModel
+from centerloc3d.io.svld3d import Annotation
+from centerloc3d.scene import SceneConfig
+
+from .labels import label_vehicles
+from .traffic import sample_traffic
+from .world import build_world
+
+
+@dataclass
+class Frame:
+    """A rendered frame: ``image (H, W, 3)`` uint8 RGB after camera effects, ``instances (H, W)`` uint16."""
+
+    image_id: str
+    image: np.ndarray
+    jpeg_quality: int
+    annotation: Annotation
+    instances: np.ndarray
+    timings: dict = field(default_factory=dict)
+
+
+def frame_streams(seed: int, index: int) -> dict[str, np.random.Generator]:
+    """Independent random streams of one frame (traffic, meshes, world, look)."""
+    children = np.random.SeedSequence([int(seed), int(index)]).spawn(4)
+    return dict(zip(("traffic", "meshes", "world", "look"), (np.random.default_rng(c) for c in children)))
+
+
+def image_id(scene: SceneConfig, index: int) -> str:
+    return f"{scene.name}_{index:06d}"
+
+
+def sample_light(scene: SceneConfig, rng) -> dict:
+    a = scene.appearance
+    return {"sun_elevation": a.sun_elevation.sample(rng), "sun_azimuth": a.sun_azimuth.sample(rng),
+            "sun_intensity": a.sun_intensity.sample(rng), "ambient": a.ambient.sample(rng)}
+
+
+def sky_image(camera: CameraModel, top, horizon) -> np.ndarray:
+    """``(H, W, 3)`` float sky: ``horizon`` colour at the horizon line, ``top`` one image height above."""
+    w, h = camera.image_size
+    a, b, c = camera.horizon()
+    rows = np.arange(h, dtype=np.float64)[:, None]
+    cols = np.arange(w, dtype=np.float64)[None, :]
+    horizon_row = -(a * cols + c) / b if abs(b) > 1e-9 else np.full_like(cols, -1e9)
+    t = np.clip((horizon_row - rows) / h, 0.0, 1.0)[..., None]
+    return (1 - t) * np.asarray(horizon) + t * np.asarray(top)
+
+
+def camera_effects(color: np.ndarray, scene: SceneConfig, rng) -> tuple[np.ndarray, int]:
+    """Exposure, blur and sensor noise; returns the uint8 image and the JPEG quality to encode it with."""
+    a = scene.appearance
+    img = color.astype(np.float32) * a.exposure.sample(rng)
+    sigma = a.blur.sample(rng)
+    if sigma > 0.05:
+        img = cv2.GaussianBlur(img, (0, 0), sigma)
+    noise = a.noise_std.sample(rng)
+    if noise > 0:
+        img += rng.normal(0.0, noise, size=img.shape).astype(np.float32)
+    quality = int(round(a.jpeg_quality.sample(rng)))
+    return np.clip(img, 0, 255).astype(np.uint8), quality
+
+
+def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, renderer) -> Frame:
+    """Render frame ``index`` of ``(scene, seed)`` with ``renderer`` (:class:`simgen.render.Renderer`)."""
+    from vehicle_meshes import vehicle_parts
+
+    t0 = time.perf_counter()
+    rng = frame_streams(seed, index)
+    vehicles = sample_traffic(scene, camera, rng["traffic"])
+    _, _, y0, y1 = scene.region_bounds(camera)
+    world = build_world(scene, (y0, y1), rng["world"])
+    placed = []
+    for veh in vehicles:
+        parts = vehicle_parts(veh.type, veh.dims, scene.traffic.style, rng["meshes"])
+        c, s = np.cos(veh.yaw), np.sin(veh.yaw)
+        pose = np.array([[c, -s, 0, veh.center[0]], [s, c, 0, veh.center[1]], [0, 0, 1, 0.0], [0, 0, 0, 1]])
+        placed.append((parts, pose))
+    light = sample_light(scene, rng["look"])
+    t1 = time.perf_counter()
+    out = renderer.render(camera, world, placed, light, shadows=scene.appearance.shadows)
+    t2 = time.perf_counter()
+    labels = label_vehicles(camera, vehicles, out.instances)
+    t3 = time.perf_counter()
+    color = out.color.astype(np.float32)
+    sky = sky_image(camera, world.sky_top, world.sky_horizon) * 255.0
+    color = np.where(out.alpha[..., None], color, sky.astype(np.float32))
+    image, quality = camera_effects(color, scene, rng["look"])
+    t4 = time.perf_counter()
+    iid = image_id(scene, index)
+    w, h = camera.image_size
+    annotation = Annotation(filename=f"JPEGImages/{iid}.jpg", calibfile=f"Calib/{scene.name}.xml",
+                            size=(w, h, 3), objects=labels)
+    return Frame(image_id=iid, image=image, jpeg_quality=quality, annotation=annotation,
+                 instances=out.instances.astype(np.uint16),
+                 timings={"scene": t1 - t0, "render": t2 - t1, "labels": t3 - t2, "effects": t4 - t3})

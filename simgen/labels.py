@@ -1,0 +1,87 @@
+"""Exact labels of rendered vehicles: official vertices, 2D box, visibility and truncation.
+
+Pure NumPy / OpenCV (no pyrender). Visibility of vehicle k is the number of
+pixels showing it in the instance pass divided by the pixels of its box
+silhouette inside the image (the convex hull of its 8 projected vertices):
+1 for an unoccluded box, below 1 when something hides it. (With the shaped
+style the vehicle fills its box only partly, so even an unoccluded shaped
+vehicle has visibility below 1.) Truncation is the fraction of the
+silhouette's area that lies outside the image.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from centerloc3d.geometry import CameraModel, box_2d, box_vertices, perspective_from_center, project_points
+from centerloc3d.io.svld3d import ObjectLabel
+
+_SHIFT = 4  # sub-pixel bits for OpenCV polygon filling
+
+
+def silhouette(vertices2d: np.ndarray) -> np.ndarray:
+    """Convex hull ``(K, 2)`` (float, px) of projected vertices ``(8, 2)``."""
+    return cv2.convexHull(vertices2d.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+
+
+def truncation(hull: np.ndarray, image_size) -> float:
+    """Fraction of the polygon's area outside the image ``(width, height)``."""
+    area = cv2.contourArea(hull.astype(np.float32))
+    if area <= 0:
+        return 1.0
+    w, h = image_size
+    rect = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]], dtype=np.float32)
+    inside, _ = cv2.intersectConvexConvex(hull.astype(np.float32), rect)
+    return float(np.clip(1.0 - inside / area, 0.0, 1.0))
+
+
+def rasterize(hull: np.ndarray, image_size) -> tuple[np.ndarray, tuple[int, int]]:
+    """Pixels of a convex polygon inside the image: a boolean crop and its top-left ``(x0, y0)``."""
+    w, h = image_size
+    lo = np.clip(np.floor(hull.min(0)).astype(int) - 1, 0, [w - 1, h - 1])
+    hi = np.clip(np.ceil(hull.max(0)).astype(int) + 2, 1, [w, h])
+    canvas = np.zeros((hi[1] - lo[1], hi[0] - lo[0]), dtype=np.uint8)
+    pts = np.round((hull - lo) * (1 << _SHIFT)).astype(np.int32)
+    cv2.fillConvexPoly(canvas, pts, 1, lineType=cv2.LINE_8, shift=_SHIFT)
+    return canvas.astype(bool), (int(lo[0]), int(lo[1]))
+
+
+def label_vehicles(camera: CameraModel, vehicles, instances: np.ndarray | None, digits: int = 4) -> list[ObjectLabel]:
+    """Official labels of ``vehicles`` (``simgen.traffic.Vehicle``) in the order given.
+
+    Args:
+        camera: the frame's camera.
+        vehicles: sequence with ``.type``, ``.center (3,)``, ``.dims (3,)``, ``.yaw``.
+        instances: ``(H, W)`` instance ids from the segmentation pass (k = k-th vehicle), or None.
+        digits: decimals kept for pixel values in the file (the 3D values are exact).
+
+    Returns:
+        One :class:`ObjectLabel` per vehicle with extra tags ``visibility``,
+        ``truncation`` and ``yaw`` (rad).
+    """
+    labels = []
+    counts = np.bincount(instances.ravel(), minlength=len(vehicles) + 1) if instances is not None else None
+    for k, veh in enumerate(vehicles, 1):
+        persp = str(perspective_from_center(veh.center))
+        v3 = box_vertices(veh.center, veh.dims, veh.yaw, persp)
+        v2 = project_points(camera.P, v3)
+        hull = silhouette(v2)
+        trunc = truncation(hull, camera.image_size)
+        if counts is not None:
+            own, _ = rasterize(hull, camera.image_size)
+            vis = float(min(counts[k] / max(own.sum(), 1), 1.0))
+        else:
+            vis = 1.0
+        v2r = np.round(v2, digits)
+        labels.append(ObjectLabel(
+            type=veh.type,
+            bbox2d=np.round(box_2d(v2, camera.image_size), digits),
+            vertex2d=v2r,
+            dims=np.asarray(veh.dims, dtype=np.float64),
+            perspective=persp,
+            base_point=v2r[1].copy(),
+            vertex3d=v3,
+            centroid2d=np.round(v2.mean(0), digits),
+            extra={"visibility": f"{vis:.4f}", "truncation": f"{trunc:.4f}", "yaw": repr(float(veh.yaw))},
+        ))
+    return labels

@@ -1,0 +1,175 @@
+"""Offscreen rendering with pyrender (EGL or OSMesa), exactly through a :class:`CameraModel`.
+
+``PYOPENGL_PLATFORM`` must be set before anything imports OpenGL:
+:func:`select_backend` does it, and pyrender is imported only inside
+:class:`Renderer` (so worker processes import it after they start).
+
+Camera: pyrender looks down its -z axis with y up, so the pose rotation is
+``R^T diag(1, -1, -1)`` and the position is the camera centre;
+``IntrinsicsCamera(fx, fy, cx + 0.5, cy + 0.5)`` because OpenGL samples pixel
+centres at half-integers while the camera model puts them at integers
+(without it silhouettes are off by about 0.7 px).
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from centerloc3d.geometry import CameraModel
+
+BACKENDS = ("egl", "osmesa")
+
+
+def select_backend(backend: str) -> None:
+    """Set ``PYOPENGL_PLATFORM``; refuses to switch once OpenGL is imported."""
+    import sys
+
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown render backend {backend!r} (expected one of {BACKENDS})")
+    if "OpenGL" in sys.modules and os.environ.get("PYOPENGL_PLATFORM") != backend:
+        raise RuntimeError(f"OpenGL is already imported with PYOPENGL_PLATFORM={os.environ.get('PYOPENGL_PLATFORM')!r}; "
+                           f"cannot switch to {backend!r} in this process")
+    os.environ["PYOPENGL_PLATFORM"] = backend
+
+
+def _import_pyrender():
+    import numpy
+
+    if not hasattr(numpy, "infty"):  # pyrender 0.1.45 uses np.infty, removed in NumPy 2
+        numpy.infty = numpy.inf
+    import pyrender
+
+    return pyrender
+
+
+def camera_intrinsics_pose(camera: CameraModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``K (3, 3)``, world-to-camera ``R (3, 3)`` and centre ``C (3,)`` of any camera (RQ for a general matrix)."""
+    if camera.has_parameters:
+        return camera.K, camera.R, camera.center
+    from scipy.linalg import rq
+
+    K, R = rq(camera.P[:, :3])
+    signs = np.diag(np.sign(np.diag(K)))
+    K, R = K @ signs, signs @ R
+    if np.linalg.det(R) < 0:
+        raise ValueError("camera matrix is mirrored (det < 0); it cannot be rendered")
+    K = K / K[2, 2]
+    if abs(K[0, 1]) > 1e-6 * K[0, 0]:
+        raise ValueError("camera matrix has skew; pyrender's pinhole camera cannot render it")
+    return K, R, camera.center
+
+
+@dataclass
+class RenderOutput:
+    """``color (H, W, 3)`` uint8 RGB, ``alpha (H, W)`` bool (geometry drawn), ``instances (H, W)`` int32 (k = k-th vehicle, 0 = none)."""
+
+    color: np.ndarray
+    alpha: np.ndarray
+    instances: np.ndarray
+
+
+class Renderer:
+    """A reusable offscreen renderer for one image size.
+
+    Args:
+        image_size: ``(width, height)`` in pixels.
+        backend: ``egl`` (default, fastest here) or ``osmesa``.
+        znear, zfar: clipping planes (m).
+    """
+
+    def __init__(self, image_size, backend: str = "egl", znear: float = 0.5, zfar: float = 3000.0):
+        select_backend(backend)
+        self.pr = _import_pyrender()
+        self.image_size = tuple(int(v) for v in image_size)
+        self.znear, self.zfar = znear, zfar
+        self.renderer = self.pr.OffscreenRenderer(*self.image_size)
+        self._textures: dict = {}
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.delete()
+            self.renderer = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ------------------------------------------------------------------ building
+    def texture(self, name: str):
+        if name not in self._textures:
+            from .world import procedural_texture
+
+            img = procedural_texture(name, np.random.default_rng(sum(map(ord, name))))  # fixed: textures never vary
+            self._textures[name] = self.pr.Texture(source=img, source_channels="RGB",
+                                                   sampler=self.pr.Sampler(magFilter=9729, minFilter=9987, wrapS=10497, wrapT=10497))
+        return self._textures[name]
+
+    def _mesh(self, positions, faces, normals, uv, color, texture, roughness, metallic):
+        pr = self.pr
+        material = pr.MetallicRoughnessMaterial(baseColorFactor=np.asarray(color, dtype=np.float32),
+                                                metallicFactor=float(metallic), roughnessFactor=float(roughness),
+                                                baseColorTexture=self.texture(texture) if texture else None,
+                                                doubleSided=True)
+        prim = pr.Primitive(positions=np.asarray(positions, dtype=np.float32), normals=np.asarray(normals, dtype=np.float32),
+                            texcoord_0=None if uv is None else np.asarray(uv, dtype=np.float32),
+                            indices=np.asarray(faces, dtype=np.uint32), material=material)
+        return pr.Mesh(primitives=[prim])
+
+    def build_scene(self, camera: CameraModel, world, vehicles, light):
+        """A pyrender scene: ``world`` (World), ``vehicles`` ([(parts, pose 4x4)]), ``light`` (dict)."""
+        pr = self.pr
+        amb = light["ambient"]
+        scene = pr.Scene(bg_color=np.zeros(4), ambient_light=np.array([amb, amb, amb, 1.0]))
+        occluders = []
+        for s in world.surfaces:
+            node = scene.add(self._mesh(s.positions, s.faces, s.normals, s.uv, s.color, s.texture, s.roughness, s.metallic))
+            if s.occluder:
+                occluders.append(node)
+        vehicle_nodes = []
+        for parts, pose in vehicles:
+            nodes = []
+            for part in parts:
+                m = part.mesh
+                mesh = self._mesh(m.vertices, m.faces, m.vertex_normals, None, part.color, None, part.roughness, part.metallic)
+                nodes.append(scene.add(mesh, pose=pose))
+            vehicle_nodes.append(nodes)
+        K, R, C = camera_intrinsics_pose(camera)
+        cam = pr.IntrinsicsCamera(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2] + 0.5, cy=K[1, 2] + 0.5, znear=self.znear, zfar=self.zfar)
+        pose = np.eye(4)
+        pose[:3, :3] = R.T @ np.diag([1.0, -1.0, -1.0])
+        pose[:3, 3] = C
+        scene.add(cam, pose=pose)
+        el, az = math.radians(light["sun_elevation"]), math.radians(light["sun_azimuth"])
+        to_sun = np.array([math.cos(el) * math.sin(az), math.cos(el) * math.cos(az), math.sin(el)])
+        z = to_sun
+        x = np.cross([0.0, 0.0, 1.0], z) if abs(z[2]) < 0.999 else np.array([1.0, 0.0, 0.0])
+        x /= np.linalg.norm(x)
+        lp = np.eye(4)
+        lp[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
+        scene.add(pr.DirectionalLight(color=np.ones(3), intensity=light["sun_intensity"]), pose=lp)
+        return scene, vehicle_nodes, occluders
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, camera: CameraModel, world, vehicles, light, shadows: bool = False) -> RenderOutput:
+        """Colour pass and instance (segmentation) pass of one frame."""
+        if tuple(camera.image_size) != self.image_size:
+            raise ValueError(f"camera image size {camera.image_size} != renderer size {self.image_size}")
+        pr = self.pr
+        scene, vehicle_nodes, occluders = self.build_scene(camera, world, vehicles, light)
+        flags = pr.RenderFlags.RGBA | (pr.RenderFlags.SHADOWS_DIRECTIONAL if shadows else 0)
+        rgba, _ = self.renderer.render(scene, flags=flags)
+        seg_map = {node: (0, 0, 0) for node in occluders}
+        for k, nodes in enumerate(vehicle_nodes, 1):
+            for node in nodes:
+                seg_map[node] = (k & 255, (k >> 8) & 255, 0)
+        if vehicle_nodes:
+            seg, _ = self.renderer.render(scene, flags=pr.RenderFlags.SEG, seg_node_map=seg_map)
+            instances = seg[..., 0].astype(np.int32) + 256 * seg[..., 1].astype(np.int32)
+        else:
+            instances = np.zeros(self.image_size[::-1], dtype=np.int32)
+        return RenderOutput(color=np.ascontiguousarray(rgba[..., :3]), alpha=rgba[..., 3] > 0, instances=instances)
