@@ -88,8 +88,10 @@ def prepare_output(scene: SceneConfig, out: Path, seed: int, overwrite: bool) ->
         if same and not overwrite and any((d.get("scene_hash"), d.get("seed")) != (key["scene_hash"], key["seed"]) for d in same):
             raise DatasetConflict(f"{out}: holds scene '{scene.name}' generated with another config or seed "
                                   f"(manifest {manifest_path}); use --overwrite or another --out")
-    for sub in ("JPEGImages", "Annotations", "Calib", "ImageSets/Main"):
+    for sub in ("JPEGImages", "Annotations", "Calib", "ImageSets/Main", MASKS):
         (out / sub).mkdir(parents=True, exist_ok=True)
+        for stale in (out / sub).glob(".*.tmp*"):  # temporary files of a killed run
+            stale.unlink(missing_ok=True)
     write_calibration(scene.camera_model(), layout.calibration(scene.name))
     return layout
 

@@ -284,7 +284,7 @@ class CameraModel:
 def _image_size(image_size) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in image_size)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f"camera field 'image_size' must be (width, height), got {image_size!r}") from None
     if w <= 0 or h <= 0:
         raise ValueError(f"camera field 'image_size' must be positive, got {image_size!r}")

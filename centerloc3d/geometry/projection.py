@@ -16,9 +16,10 @@ import numpy as np
 
 def array_module(x):
     """The array library of ``x``: ``numpy`` or ``torch`` (already imported by the caller)."""
-    if isinstance(x, np.ndarray) or np.isscalar(x):
-        return np
-    return sys.modules[type(x).__module__.split(".")[0]]
+    module = type(x).__module__.split(".")[0]
+    if module == "torch":
+        return sys.modules["torch"]
+    return np
 
 
 def _entry(P, i: int, j: int):

@@ -78,13 +78,15 @@ def file_name_of(recorded: str) -> str:
     return name
 
 
-def resolve_in_root(recorded: str, root, subdir: str, *, source=None, field: str = "path") -> Path:
+def resolve_in_root(recorded: str, root, subdir: str, *, source=None, field: str = "path", by_name: bool = False) -> Path:
     """Resolve a path recorded in a data file to a file inside ``root / subdir``.
 
     Official files record absolute paths of the annotator's machine (Windows
     paths too): those are resolved by file name inside ``root / subdir``.
-    A relative path that climbs out of the root (``../..``) is refused.
-    The result never lies outside ``root`` (symbolic links included).
+    A relative path that climbs out of the root (``../..``) is refused, unless
+    ``by_name`` (the official flat lists record paths relative to the official
+    code's folder: only their file name is used). The result never lies
+    outside ``root`` (symbolic links included).
 
     Raises:
         DataFormatError: naming ``source`` and ``field``.
@@ -95,7 +97,7 @@ def resolve_in_root(recorded: str, root, subdir: str, *, source=None, field: str
     if not recorded or "\x00" in recorded:
         raise DataFormatError(src, field, f"empty or invalid path {recorded!r}")
     is_abs = bool(_WINDOWS_ABS.match(recorded)) or recorded.startswith(("/", "\\"))
-    if not is_abs:
+    if not is_abs and not by_name:
         parts = re.split(r"[\\/]+", recorded)
         depth = 0
         for part in parts:

@@ -265,7 +265,7 @@ def read_flat_list(path) -> Iterator[tuple[str, str, list[ObjectLabel]]]:
     class, centroid u v, 16 vertex coordinates, l w h (m), perspective
     (right = 1), base u v. The lists carry no 3D vertices (``vertex3d`` None).
     The recorded paths are relative to the official code's working folder:
-    resolve them with :func:`resolve_in_root` by file name.
+    resolve them with ``resolve_in_root(path, root, subdir, by_name=True)``.
     """
     path = Path(path)
     with open(path, encoding="utf-8") as fh:

@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 
 from centerloc3d.geometry import CameraModel, backproject_points, project_points
 
+PAPER_A = (2878.13, 0.17874, 0.26604, 10.11908)  # scene A: f, tilt, pan, h
+
 
 # --------------------------------------------------------------------------- independent reference formulas
 def hand_R(tilt, pan):
@@ -152,9 +154,6 @@ def test_backproject_z_scalar_and_array(scene_camera):
     at_scalar = cam.backproject(uv, 1.5)
     np.testing.assert_allclose(at_scalar[:, 2], 1.5)
     np.testing.assert_allclose(at_scalar[1], per_point[1], rtol=1e-12)
-
-
-PAPER_A = (2878.13, 0.17874, 0.26604, 10.11908)
 
 
 def test_backproject_single_pixel_shape(scene_camera):

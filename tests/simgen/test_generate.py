@@ -1,0 +1,149 @@
+"""The generator end to end with the real renderer: masks, determinism, shards, kill-and-resume, bad input."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from centerloc3d.io.svld3d import DatasetLayout, read_annotation, read_calibration
+from centerloc3d.scene import load_scene
+from simgen.check import check_dataset
+from simgen.dataset import generate
+from simgen.labels import rasterize, silhouette
+
+ROOT = Path(__file__).resolve().parents[2]
+SIMGEN = Path(sys.executable).with_name("simgen")
+
+
+def files(root: Path) -> dict:
+    """Relative path -> bytes of every file of a dataset except the manifest."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file() and p.name != "manifest.json"}
+
+
+def test_instance_masks_match_the_analytic_projection(tmp_path):
+    from simgen.frame import make_frame
+    from simgen.render import Renderer
+
+    scene = load_scene(ROOT / "scenes" / "A.yaml")
+    cam = scene.camera_model()
+    checked = 0
+    with Renderer(cam.image_size) as renderer:
+        for index in range(2):
+            frame = make_frame(scene, cam, 3, index, renderer)
+            for k, obj in enumerate(frame.annotation.objects, 1):
+                if float(obj.extra["visibility"]) < 0.999 or float(obj.extra["truncation"]) > 0:
+                    continue
+                own, (x0, y0) = rasterize(silhouette(obj.vertex2d), cam.image_size)
+                mask = frame.instances[y0:y0 + own.shape[0], x0:x0 + own.shape[1]] == k
+                assert (frame.instances == k).sum() == mask.sum()  # nothing of vehicle k outside its silhouette box
+                iou = (own & mask).sum() / (own | mask).sum()
+                assert iou >= 0.95, (index, k, iou)
+                checked += 1
+    assert checked >= 3
+
+
+def test_generate_writes_a_valid_dataset(tmp_path, small_scene):
+    out = tmp_path / "ds"
+    report = generate(small_scene, 4, out, seed=1, masks=True, progress=False)
+    assert report.written == 4
+    check = check_dataset(out)
+    assert check.ok, check.errors[:5]
+    assert check.max_reprojection_px < 1e-3 and check.images == 4
+    layout = DatasetLayout(out)
+    assert len(layout.read_split("train")) + len(layout.read_split("val")) == 4
+    ann = read_annotation(layout.annotation("small_000000"))
+    mask = cv2.imread(str(out / "Masks" / "small_000000.png"), cv2.IMREAD_UNCHANGED)
+    assert mask.dtype == np.uint16 and mask.max() <= len(ann.objects)
+    for obj in ann.objects:
+        assert set(obj.extra) >= {"visibility", "truncation"}
+    cam = read_calibration(layout.calibration("small"), (480, 270))
+    assert cam.focal == pytest.approx(719.5325)
+
+
+def test_same_seed_same_bytes_and_shards_union_equals_full_run(tmp_path, small_scene):
+    full, sharded = tmp_path / "full", tmp_path / "sharded"
+    generate(small_scene, 5, full, seed=7, progress=False)
+    generate(small_scene, 5, sharded, seed=7, shard=(0, 2), progress=False)
+    generate(small_scene, 5, sharded, seed=7, shard=(1, 2), progress=False)
+    assert files(full) == files(sharded)
+    other = tmp_path / "other"
+    generate(small_scene, 5, other, seed=8, progress=False)
+    assert files(other) != files(full)
+
+
+def test_a_killed_run_resumes_to_the_uninterrupted_dataset(tmp_path, small_scene):
+    ref = tmp_path / "ref"
+    generate(small_scene, 10, ref, seed=2, masks=True, progress=False)
+    out = tmp_path / "killed"
+    cmd = [str(SIMGEN), "generate", "--scene", str(small_scene), "--num", "10", "--out", str(out), "--seed", "2",
+           "--masks", "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "Annotations").glob("*.xml"))) < 3:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = len(list((out / "Annotations").glob("*.xml")))
+    assert 3 <= done < 10, "the run should have been killed part-way"
+    for xml in (out / "Annotations").glob("*.xml"):  # every complete frame has its image and mask
+        assert (out / "JPEGImages" / f"{xml.stem}.jpg").exists() and (out / "Masks" / f"{xml.stem}.png").exists()
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"({done} already complete)" in r.stdout or f"({done + 1} already complete)" in r.stdout
+    assert files(out) == files(ref)
+
+
+def test_bad_scene_is_refused_before_anything_is_written(tmp_path, small_scene):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(small_scene.read_text().replace("focal: 719.5325", "focal: -1"))
+    out = tmp_path / "never"
+    r = subprocess.run([str(SIMGEN), "generate", "--scene", str(bad), "--num", "2", "--out", str(out)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and not out.exists()
+    assert r.stderr.count("\n") == 1 and "camera.focal" in r.stderr and str(bad) in r.stderr
+
+
+def test_a_folder_of_another_seed_is_refused_unless_overwrite(tmp_path, small_scene):
+    out = tmp_path / "ds"
+    generate(small_scene, 1, out, seed=0, progress=False)
+    from simgen.dataset import DatasetConflict
+
+    with pytest.raises(DatasetConflict, match="another config or seed"):
+        generate(small_scene, 1, out, seed=1, progress=False)
+    generate(small_scene, 1, out, seed=1, overwrite=True, progress=False)
+
+
+def test_pan0_scene_generates_and_checks(tmp_path):
+    scene = tmp_path / "pan0.yaml"
+    text = (ROOT / "scenes" / "edge_pan0.yaml").read_text()
+    scene.write_text(text.replace("focal: 2878.13", "focal: 719.5325").replace("image_size: [1920, 1080]", "image_size: [480, 270]"))
+    out = tmp_path / "ds"
+    generate(scene, 2, out, seed=0, progress=False)
+    report = check_dataset(out)
+    assert report.ok and sum(report.objects.values()) > 0, report.errors[:3]
+
+
+def test_check_finds_a_corrupted_label(tmp_path, small_scene):
+    out = tmp_path / "ds"
+    generate(small_scene, 1, out, seed=0, progress=False)
+    xml = out / "Annotations" / "small_000000.xml"
+    text = xml.read_text()
+    start = text.index("<base_point>") + len("<base_point>")
+    xml.write_text(text[:start] + "1 1" + text[text.index("</base_point>"):])
+    report = check_dataset(out)
+    assert not report.ok and any("base_point" in e for e in report.errors)
+
+
+def test_preview_draws_the_ground_truth(tmp_path, small_scene):
+    out = tmp_path / "p.png"
+    r = subprocess.run([str(SIMGEN), "preview", "--scene", str(small_scene), "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    img = cv2.imread(str(out))
+    assert img.shape == (270, 480, 3)
