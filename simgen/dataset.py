@@ -73,7 +73,7 @@ def _manifest_key(scene: SceneConfig, seed: int) -> dict:
     return {"scene": scene.name, "scene_hash": scene.config_hash(), "seed": int(seed)}
 
 
-def prepare_output(scene: SceneConfig, out: Path, seed: int, overwrite: bool) -> DatasetLayout:
+def prepare_output(scene: SceneConfig, out: Path, seed: int, overwrite: bool, masks: bool = False) -> DatasetLayout:
     """Create the layout, refuse a folder of another scene/seed (unless ``overwrite``), write Calib and the manifest."""
     layout = DatasetLayout(out)
     manifest_path = out / MANIFEST
@@ -88,7 +88,7 @@ def prepare_output(scene: SceneConfig, out: Path, seed: int, overwrite: bool) ->
         if same and not overwrite and any((d.get("scene_hash"), d.get("seed")) != (key["scene_hash"], key["seed"]) for d in same):
             raise DatasetConflict(f"{out}: holds scene '{scene.name}' generated with another config or seed "
                                   f"(manifest {manifest_path}); use --overwrite or another --out")
-    for sub in ("JPEGImages", "Annotations", "Calib", "ImageSets/Main", MASKS):
+    for sub in ("JPEGImages", "Annotations", "Calib", "ImageSets/Main") + ((MASKS,) if masks else ()):
         (out / sub).mkdir(parents=True, exist_ok=True)
         for stale in (out / sub).glob(".*.tmp*"):  # temporary files of a killed run
             stale.unlink(missing_ok=True)
@@ -186,7 +186,7 @@ def generate(scene_path, num: int, out, seed: int = 0, workers: int = 1, shard=(
         raise ValueError("--workers must be >= 1")
     scene = load_scene(scene_path)
     out = Path(out)
-    layout = prepare_output(scene, out, seed, overwrite)
+    layout = prepare_output(scene, out, seed, overwrite, masks)
     k, n = shard
     indices = [i for i in range(start, start + num) if i % n == k]
     todo, skipped = frames_to_do(scene, layout, indices)

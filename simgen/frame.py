@@ -48,27 +48,39 @@ def sample_light(scene: SceneConfig, rng) -> dict:
             "sun_intensity": a.sun_intensity.sample(rng), "ambient": a.ambient.sample(rng)}
 
 
-def sky_image(camera: CameraModel, top, horizon) -> np.ndarray:
-    """``(H, W, 3)`` float sky: ``horizon`` colour at the horizon line, ``top`` one image height above."""
+def sky_weights(camera: CameraModel) -> tuple[int, np.ndarray]:
+    """Rows ``[0, n)`` that can show sky and their ``(n, W, 1)`` float32 blend weight (0 at the horizon, 1 an image height above)."""
     w, h = camera.image_size
     a, b, c = camera.horizon()
-    rows = np.arange(h, dtype=np.float64)[:, None]
     cols = np.arange(w, dtype=np.float64)[None, :]
-    horizon_row = -(a * cols + c) / b if abs(b) > 1e-9 else np.full_like(cols, -1e9)
-    t = np.clip((horizon_row - rows) / h, 0.0, 1.0)[..., None]
-    return (1 - t) * np.asarray(horizon) + t * np.asarray(top)
+    horizon_row = -(a * cols + c) / b if abs(b) > 1e-9 else np.full_like(cols, float(h))
+    n = int(np.clip(np.ceil(horizon_row.max()) + 2, 0, h))
+    rows = np.arange(n, dtype=np.float64)[:, None]
+    return n, np.clip((horizon_row - rows) / h, 0.0, 1.0).astype(np.float32)[..., None]
+
+
+def add_sky(color: np.ndarray, alpha: np.ndarray, camera: CameraModel, top, horizon) -> np.ndarray:
+    """Fill the pixels where nothing was drawn with a vertical sky gradient (in place on float32 ``color``)."""
+    n, t = sky_weights(camera)
+    if n == 0:
+        return color
+    sky = (1.0 - t) * (np.asarray(horizon, dtype=np.float32) * 255) + t * (np.asarray(top, dtype=np.float32) * 255)
+    region = color[:n]
+    empty = ~alpha[:n]
+    region[empty] = sky[empty]
+    return color
 
 
 def camera_effects(color: np.ndarray, scene: SceneConfig, rng) -> tuple[np.ndarray, int]:
     """Exposure, blur and sensor noise; returns the uint8 image and the JPEG quality to encode it with."""
     a = scene.appearance
-    img = color.astype(np.float32) * a.exposure.sample(rng)
+    img = color * np.float32(a.exposure.sample(rng))
     sigma = a.blur.sample(rng)
     if sigma > 0.05:
         img = cv2.GaussianBlur(img, (0, 0), sigma)
     noise = a.noise_std.sample(rng)
     if noise > 0:
-        img += rng.normal(0.0, noise, size=img.shape).astype(np.float32)
+        img += np.float32(noise) * rng.standard_normal(size=img.shape, dtype=np.float32)
     quality = int(round(a.jpeg_quality.sample(rng)))
     return np.clip(img, 0, 255).astype(np.uint8), quality
 
@@ -94,9 +106,7 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     t2 = time.perf_counter()
     labels = label_vehicles(camera, vehicles, out.instances)
     t3 = time.perf_counter()
-    color = out.color.astype(np.float32)
-    sky = sky_image(camera, world.sky_top, world.sky_horizon) * 255.0
-    color = np.where(out.alpha[..., None], color, sky.astype(np.float32))
+    color = add_sky(out.color.astype(np.float32), out.alpha, camera, world.sky_top, world.sky_horizon)
     image, quality = camera_effects(color, scene, rng["look"])
     t4 = time.perf_counter()
     iid = image_id(scene, index)

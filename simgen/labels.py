@@ -16,9 +16,6 @@ import numpy as np
 from centerloc3d.geometry import CameraModel, box_2d, box_vertices, perspective_from_center, project_points
 from centerloc3d.io.svld3d import ObjectLabel
 
-_SHIFT = 4  # sub-pixel bits for OpenCV polygon filling
-
-
 def silhouette(vertices2d: np.ndarray) -> np.ndarray:
     """Convex hull ``(K, 2)`` (float, px) of projected vertices ``(8, 2)``."""
     return cv2.convexHull(vertices2d.astype(np.float32)).reshape(-1, 2).astype(np.float64)
@@ -36,14 +33,22 @@ def truncation(hull: np.ndarray, image_size) -> float:
 
 
 def rasterize(hull: np.ndarray, image_size) -> tuple[np.ndarray, tuple[int, int]]:
-    """Pixels of a convex polygon inside the image: a boolean crop and its top-left ``(x0, y0)``."""
+    """Pixels of a convex polygon inside the image: a boolean crop and its top-left ``(x0, y0)``.
+
+    A pixel belongs to the polygon when its centre (integer coordinates, as
+    in the camera model) is inside, the rule OpenGL rasterises with.
+    """
     w, h = image_size
-    lo = np.clip(np.floor(hull.min(0)).astype(int) - 1, 0, [w - 1, h - 1])
-    hi = np.clip(np.ceil(hull.max(0)).astype(int) + 2, 1, [w, h])
-    canvas = np.zeros((hi[1] - lo[1], hi[0] - lo[0]), dtype=np.uint8)
-    pts = np.round((hull - lo) * (1 << _SHIFT)).astype(np.int32)
-    cv2.fillConvexPoly(canvas, pts, 1, lineType=cv2.LINE_8, shift=_SHIFT)
-    return canvas.astype(bool), (int(lo[0]), int(lo[1]))
+    x0, y0 = np.clip(np.floor(hull.min(0)).astype(int), 0, [w - 1, h - 1])
+    x1, y1 = np.clip(np.ceil(hull.max(0)).astype(int) + 1, 1, [w, h])
+    px, py = np.meshgrid(np.arange(x0, x1, dtype=np.float64), np.arange(y0, y1, dtype=np.float64))
+    a = hull
+    b = np.roll(hull, -1, axis=0)
+    orient = np.sign(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1])) or 1.0
+    inside = np.ones(px.shape, dtype=bool)
+    for (ax, ay), (bx, by) in zip(a, b):
+        inside &= orient * ((bx - ax) * (py - ay) - (by - ay) * (px - ax)) >= 0
+    return inside, (int(x0), int(y0))
 
 
 def label_vehicles(camera: CameraModel, vehicles, instances: np.ndarray | None, digits: int = 4) -> list[ObjectLabel]:

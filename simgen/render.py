@@ -21,6 +21,8 @@ import numpy as np
 from centerloc3d.geometry import CameraModel
 
 BACKENDS = ("egl", "osmesa")
+_ORDER_BASE, _ORDER_STEP = 10.0, 0.01  # m: node distances that fix pyrender's drawing order
+GL_LINEAR, GL_LINEAR_MIPMAP_NEAREST, GL_REPEAT = 9729, 9985, 10497  # OpenGL enums (no GL import before the backend is set)
 
 
 def select_backend(backend: str) -> None:
@@ -106,7 +108,8 @@ class Renderer:
 
             img = procedural_texture(name, np.random.default_rng(sum(map(ord, name))))  # fixed: textures never vary
             self._textures[name] = self.pr.Texture(source=img, source_channels="RGB",
-                                                   sampler=self.pr.Sampler(magFilter=9729, minFilter=9987, wrapS=10497, wrapT=10497))
+                                                   sampler=self.pr.Sampler(magFilter=GL_LINEAR, minFilter=GL_LINEAR_MIPMAP_NEAREST,
+                                                                           wrapS=GL_REPEAT, wrapT=GL_REPEAT))
         return self._textures[name]
 
     def _mesh(self, positions, faces, normals, uv, color, texture, roughness, metallic):
@@ -126,19 +129,36 @@ class Renderer:
         amb = light["ambient"]
         scene = pr.Scene(bg_color=np.zeros(4), ambient_light=np.array([amb, amb, amb, 1.0]))
         occluders = []
-        for s in world.surfaces:
-            node = scene.add(self._mesh(s.positions, s.faces, s.normals, s.uv, s.color, s.texture, s.roughness, s.metallic))
+        K, R, C = camera_intrinsics_pose(camera)
+        n = len(world.surfaces)
+        for k, s in enumerate(world.surfaces):
+            # pyrender draws opaque nodes sorted by the distance of their pose to the camera, ties in set
+            # order (which varies between runs). Distinct distances in list order make the drawing order, and
+            # so the pixels where coplanar surfaces meet far away, the same in every run.
+            offset = C - np.array([0.0, 0.0, _ORDER_BASE + (n - k) * _ORDER_STEP])
+            pose = np.eye(4)
+            pose[:3, 3] = offset
+            mesh = self._mesh(s.positions - offset, s.faces, s.normals, s.uv, s.color, s.texture, s.roughness, s.metallic)
+            node = scene.add(mesh, pose=pose)
             if s.occluder:
                 occluders.append(node)
         vehicle_nodes = []
         for parts, pose in vehicles:
             nodes = []
-            for part in parts:
+            for j, part in enumerate(parts):
                 m = part.mesh
-                mesh = self._mesh(m.vertices, m.faces, m.vertex_normals, None, part.color, None, part.roughness, part.metallic)
-                nodes.append(scene.add(mesh, pose=pose))
+                # flat shading: one normal per face (smoothed normals put highlights in the middle of flat panels)
+                positions = m.vertices[m.faces].reshape(-1, 3)
+                normals = np.repeat(m.face_normals, 3, axis=0)
+                faces = np.arange(len(positions)).reshape(-1, 3)
+                # parts share the vehicle's pose: a tiny vertical shift of the pose, undone in the vertices,
+                # gives them distinct distances and so a fixed drawing order (see the world surfaces above)
+                lift = np.array([0.0, 0.0, j * 1e-4])
+                part_pose = pose.copy()
+                part_pose[:3, 3] += lift
+                mesh = self._mesh(positions - lift, faces, normals, None, part.color, None, part.roughness, part.metallic)
+                nodes.append(scene.add(mesh, pose=part_pose))
             vehicle_nodes.append(nodes)
-        K, R, C = camera_intrinsics_pose(camera)
         cam = pr.IntrinsicsCamera(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2] + 0.5, cy=K[1, 2] + 0.5, znear=self.znear, zfar=self.zfar)
         pose = np.eye(4)
         pose[:3, :3] = R.T @ np.diag([1.0, -1.0, -1.0])
