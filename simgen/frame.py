@@ -48,41 +48,48 @@ def sample_light(scene: SceneConfig, rng) -> dict:
             "sun_intensity": a.sun_intensity.sample(rng), "ambient": a.ambient.sample(rng)}
 
 
-def sky_weights(camera: CameraModel) -> tuple[int, np.ndarray]:
-    """Rows ``[0, n)`` that can show sky and their ``(n, W, 1)`` float32 blend weight (0 at the horizon, 1 an image height above)."""
+def sky_weights(camera: CameraModel, rows: int) -> np.ndarray:
+    """``(rows, W, 1)`` float32 sky blend weight of the top ``rows`` rows: 0 at and below the horizon, 1 an image height above."""
     w, h = camera.image_size
     a, b, c = camera.horizon()
     cols = np.arange(w, dtype=np.float64)[None, :]
     horizon_row = -(a * cols + c) / b if abs(b) > 1e-9 else np.full_like(cols, float(h))
-    n = int(np.clip(np.ceil(horizon_row.max()) + 2, 0, h))
-    rows = np.arange(n, dtype=np.float64)[:, None]
-    return n, np.clip((horizon_row - rows) / h, 0.0, 1.0).astype(np.float32)[..., None]
+    r = np.arange(rows, dtype=np.float64)[:, None]
+    return np.clip((horizon_row - r) / h, 0.0, 1.0).astype(np.float32)[..., None]
 
 
 def add_sky(color: np.ndarray, alpha: np.ndarray, camera: CameraModel, top, horizon) -> np.ndarray:
-    """Fill the pixels where nothing was drawn with a vertical sky gradient (in place on float32 ``color``)."""
-    n, t = sky_weights(camera)
-    if n == 0:
+    """Fill the pixels where nothing was drawn (uint8 RGB ``color``, in place) with a vertical sky gradient."""
+    empty_rows = np.flatnonzero(~alpha.all(axis=1))
+    if len(empty_rows) == 0:
         return color
-    sky = (1.0 - t) * (np.asarray(horizon, dtype=np.float32) * 255) + t * (np.asarray(top, dtype=np.float32) * 255)
-    region = color[:n]
+    n = int(empty_rows[-1]) + 1
+    t = sky_weights(camera, n)
     empty = ~alpha[:n]
-    region[empty] = sky[empty]
+    sky = (1.0 - t) * (np.asarray(horizon, dtype=np.float32) * 255) + t * (np.asarray(top, dtype=np.float32) * 255)
+    color[:n][empty] = np.clip(sky[empty], 0, 255).astype(np.uint8)
     return color
 
 
-def camera_effects(color: np.ndarray, scene: SceneConfig, rng) -> tuple[np.ndarray, int]:
-    """Exposure, blur and sensor noise; returns the uint8 image and the JPEG quality to encode it with."""
+def camera_effects(image: np.ndarray, scene: SceneConfig, rng) -> tuple[np.ndarray, int]:
+    """Exposure, blur and sensor noise on a uint8 image; returns it and the JPEG quality to encode it with.
+
+    The noise comes from OpenCV's generator seeded from ``rng`` (fast and deterministic per frame).
+    """
     a = scene.appearance
-    img = color * np.float32(a.exposure.sample(rng))
+    img = cv2.convertScaleAbs(image, alpha=a.exposure.sample(rng))
     sigma = a.blur.sample(rng)
     if sigma > 0.05:
         img = cv2.GaussianBlur(img, (0, 0), sigma)
-    noise = a.noise_std.sample(rng)
-    if noise > 0:
-        img += np.float32(noise) * rng.standard_normal(size=img.shape, dtype=np.float32)
+    noise_std = a.noise_std.sample(rng)
+    noise_seed = int(rng.integers(2**31 - 1))
+    if noise_std > 0:
+        cv2.setRNGSeed(noise_seed)
+        noise = np.empty(img.shape, dtype=np.int16)
+        cv2.randn(noise, 0.0, noise_std)
+        img = cv2.add(img, noise, dtype=cv2.CV_8U)
     quality = int(round(a.jpeg_quality.sample(rng)))
-    return np.clip(img, 0, 255).astype(np.uint8), quality
+    return img, quality
 
 
 def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, renderer) -> Frame:
@@ -106,7 +113,7 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     t2 = time.perf_counter()
     labels = label_vehicles(camera, vehicles, out.instances)
     t3 = time.perf_counter()
-    color = add_sky(out.color.astype(np.float32), out.alpha, camera, world.sky_top, world.sky_horizon)
+    color = add_sky(out.color.copy(), out.alpha, camera, world.sky_top, world.sky_horizon)
     image, quality = camera_effects(color, scene, rng["look"])
     t4 = time.perf_counter()
     iid = image_id(scene, index)

@@ -21,6 +21,8 @@ import numpy as np
 from centerloc3d.geometry import CameraModel
 
 BACKENDS = ("egl", "osmesa")
+SHADINGS = ("lambert", "pbr")
+LAMBERT_GAIN = 0.3  # diffuse reflectance per unit of sun intensity in the lambert shading
 _ORDER_BASE, _ORDER_STEP = 10.0, 0.01  # m: node distances that fix pyrender's drawing order
 GL_LINEAR, GL_LINEAR_MIPMAP_NEAREST, GL_REPEAT = 9729, 9985, 10497  # OpenGL enums (no GL import before the backend is set)
 
@@ -80,9 +82,17 @@ class Renderer:
         image_size: ``(width, height)`` in pixels.
         backend: ``egl`` (default, fastest here) or ``osmesa``.
         znear, zfar: clipping planes (m).
+        shading: ``lambert`` (default): diffuse sun + ambient computed per face
+            here and drawn with pyrender's flat shader, about twice as fast on
+            a CPU rasteriser; ``pbr``: pyrender's physically based shader
+            (specular highlights; needed for shadows).
     """
 
-    def __init__(self, image_size, backend: str = "egl", znear: float = 0.5, zfar: float = 3000.0):
+    def __init__(self, image_size, backend: str = "egl", znear: float = 0.5, zfar: float = 3000.0,
+                 shading: str = "lambert"):
+        if shading not in SHADINGS:
+            raise ValueError(f"unknown shading {shading!r} (expected one of {SHADINGS})")
+        self.shading = shading
         select_backend(backend)
         self.pr = _import_pyrender()
         self.image_size = tuple(int(v) for v in image_size)
@@ -112,60 +122,77 @@ class Renderer:
                                                                            wrapS=GL_REPEAT, wrapT=GL_REPEAT))
         return self._textures[name]
 
-    def _mesh(self, positions, faces, normals, uv, color, texture, roughness, metallic):
+    def _mesh(self, positions, faces, normals, uv, color, texture, roughness, metallic, double_sided, shade=None):
         pr = self.pr
+        colors = None
+        if shade is not None:  # lambert: the lit colour per vertex, the material only carries the texture
+            rgb = np.clip(np.asarray(color[:3], dtype=np.float32) * shade[:, None], 0.0, 1.0)
+            colors = np.concatenate([rgb, np.ones((len(rgb), 1), dtype=np.float32)], 1)
+            color = (1.0, 1.0, 1.0, 1.0)
         material = pr.MetallicRoughnessMaterial(baseColorFactor=np.asarray(color, dtype=np.float32),
                                                 metallicFactor=float(metallic), roughnessFactor=float(roughness),
                                                 baseColorTexture=self.texture(texture) if texture else None,
-                                                doubleSided=True)
+                                                doubleSided=double_sided)
         prim = pr.Primitive(positions=np.asarray(positions, dtype=np.float32), normals=np.asarray(normals, dtype=np.float32),
-                            texcoord_0=None if uv is None else np.asarray(uv, dtype=np.float32),
+                            texcoord_0=None if uv is None else np.asarray(uv, dtype=np.float32), color_0=colors,
                             indices=np.asarray(faces, dtype=np.uint32), material=material)
         return pr.Mesh(primitives=[prim])
 
     def build_scene(self, camera: CameraModel, world, vehicles, light):
-        """A pyrender scene: ``world`` (World), ``vehicles`` ([(parts, pose 4x4)]), ``light`` (dict)."""
+        """A pyrender scene: ``world`` (World), ``vehicles`` ([(parts, pose 4x4)]), ``light`` (dict).
+
+        Drawing order: pyrender draws opaque nodes by decreasing distance of
+        their pose to the camera, ties in set order (which varies between
+        runs). Every node here gets a pose at a distinct distance (its
+        vertices are shifted back by the same amount), in the order vehicles
+        (nearest first), occluders, then the rest of the world in list order:
+        near geometry first lets the depth test skip shading hidden pixels,
+        and the pixels where coplanar surfaces meet far away come out the
+        same in every run.
+        """
         pr = self.pr
         amb = light["ambient"]
         scene = pr.Scene(bg_color=np.zeros(4), ambient_light=np.array([amb, amb, amb, 1.0]))
-        occluders = []
         K, R, C = camera_intrinsics_pose(camera)
-        n = len(world.surfaces)
-        for k, s in enumerate(world.surfaces):
-            # pyrender draws opaque nodes sorted by the distance of their pose to the camera, ties in set
-            # order (which varies between runs). Distinct distances in list order make the drawing order, and
-            # so the pixels where coplanar surfaces meet far away, the same in every run.
-            offset = C - np.array([0.0, 0.0, _ORDER_BASE + (n - k) * _ORDER_STEP])
-            pose = np.eye(4)
-            pose[:3, 3] = offset
-            mesh = self._mesh(s.positions - offset, s.faces, s.normals, s.uv, s.color, s.texture, s.roughness, s.metallic)
-            node = scene.add(mesh, pose=pose)
-            if s.occluder:
-                occluders.append(node)
-        vehicle_nodes = []
-        for parts, pose in vehicles:
-            nodes = []
-            for j, part in enumerate(parts):
+        items = []  # (kind, vehicle index or None, positions (world), faces, normals, uv, material args)
+        order = np.argsort([np.linalg.norm(pose[:3, 3] - C) for _, pose in vehicles], kind="stable")
+        for k in order:
+            parts, pose = vehicles[k]
+            for part in parts:
                 m = part.mesh
                 # flat shading: one normal per face (smoothed normals put highlights in the middle of flat panels)
-                positions = m.vertices[m.faces].reshape(-1, 3)
-                normals = np.repeat(m.face_normals, 3, axis=0)
+                positions = m.vertices[m.faces].reshape(-1, 3) @ pose[:3, :3].T + pose[:3, 3]
+                normals = np.repeat(m.face_normals, 3, axis=0) @ pose[:3, :3].T
                 faces = np.arange(len(positions)).reshape(-1, 3)
-                # parts share the vehicle's pose: a tiny vertical shift of the pose, undone in the vertices,
-                # gives them distinct distances and so a fixed drawing order (see the world surfaces above)
-                lift = np.array([0.0, 0.0, j * 1e-4])
-                part_pose = pose.copy()
-                part_pose[:3, 3] += lift
-                mesh = self._mesh(positions - lift, faces, normals, None, part.color, None, part.roughness, part.metallic)
-                nodes.append(scene.add(mesh, pose=part_pose))
-            vehicle_nodes.append(nodes)
+                items.append(("vehicle", int(k), positions, faces, normals, None,
+                              (part.color, None, part.roughness, part.metallic, False)))
+        surfaces = sorted(world.surfaces, key=lambda srf: not srf.occluder)  # stable: occluders first
+        for srf in surfaces:
+            items.append(("occluder" if srf.occluder else "world", None, srf.positions, srf.faces, srf.normals, srf.uv,
+                          (srf.color, srf.texture, srf.roughness, srf.metallic, not srf.closed)))
+        el, az = math.radians(light["sun_elevation"]), math.radians(light["sun_azimuth"])
+        to_sun = np.array([math.cos(el) * math.sin(az), math.cos(el) * math.cos(az), math.sin(el)])
+        vehicle_nodes = [[] for _ in vehicles]
+        occluders = []
+        n = len(items)
+        for i, (kind, k, positions, faces, normals, uv, mat) in enumerate(items):
+            offset = C - np.array([0.0, 0.0, _ORDER_BASE + (n - i) * _ORDER_STEP])
+            pose = np.eye(4)
+            pose[:3, 3] = offset
+            shade = None
+            if self.shading == "lambert":
+                lit = np.clip(np.asarray(normals) @ to_sun, 0.0, None) if mat[4] is False else np.abs(np.asarray(normals) @ to_sun)
+                shade = (amb + LAMBERT_GAIN * light["sun_intensity"] * lit).astype(np.float32)
+            node = scene.add(self._mesh(positions - offset, faces, normals, uv, *mat, shade=shade), pose=pose)
+            if kind == "vehicle":
+                vehicle_nodes[k].append(node)
+            elif kind == "occluder":
+                occluders.append(node)
         cam = pr.IntrinsicsCamera(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2] + 0.5, cy=K[1, 2] + 0.5, znear=self.znear, zfar=self.zfar)
         pose = np.eye(4)
         pose[:3, :3] = R.T @ np.diag([1.0, -1.0, -1.0])
         pose[:3, 3] = C
         scene.add(cam, pose=pose)
-        el, az = math.radians(light["sun_elevation"]), math.radians(light["sun_azimuth"])
-        to_sun = np.array([math.cos(el) * math.sin(az), math.cos(el) * math.cos(az), math.sin(el)])
         z = to_sun
         x = np.cross([0.0, 0.0, 1.0], z) if abs(z[2]) < 0.999 else np.array([1.0, 0.0, 0.0])
         x /= np.linalg.norm(x)
@@ -181,7 +208,10 @@ class Renderer:
             raise ValueError(f"camera image size {camera.image_size} != renderer size {self.image_size}")
         pr = self.pr
         scene, vehicle_nodes, occluders = self.build_scene(camera, world, vehicles, light)
-        flags = pr.RenderFlags.RGBA | (pr.RenderFlags.SHADOWS_DIRECTIONAL if shadows else 0)
+        if shadows and self.shading != "pbr":
+            raise ValueError("shadows need shading='pbr'")
+        flags = pr.RenderFlags.RGBA | (pr.RenderFlags.FLAT if self.shading == "lambert" else 0)
+        flags |= pr.RenderFlags.SHADOWS_DIRECTIONAL if shadows else 0
         rgba, _ = self.renderer.render(scene, flags=flags)
         seg_map = {node: (0, 0, 0) for node in occluders}
         for k, nodes in enumerate(vehicle_nodes, 1):

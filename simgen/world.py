@@ -29,6 +29,7 @@ class Surface:
         texture: name of a procedural texture (``asphalt``, ``grass``, ``concrete``) or None.
         occluder: True when it can hide a vehicle (kept in the segmentation pass).
         roughness, metallic: PBR material parameters.
+        closed: a closed solid with outward faces (its back faces are culled).
     """
 
     positions: np.ndarray
@@ -41,6 +42,7 @@ class Surface:
     roughness: float = 0.9
     metallic: float = 0.0
     name: str = ""
+    closed: bool = False
 
 
 def quad(x0: float, x1: float, y0: float, y1: float, z: float, uv_scale: float | None = None, **kw) -> Surface:
@@ -78,7 +80,7 @@ def box_surface(lo, hi, **kw) -> Surface:
             pos.append([hi[i] if c[i] else lo[i] for i in range(3)])
             nrm.append(n)
         faces += [[4 * k, 4 * k + 1, 4 * k + 2], [4 * k, 4 * k + 2, 4 * k + 3]]
-    return Surface(np.array(pos), np.array(faces), np.array(nrm, dtype=np.float64), None, **kw)
+    return Surface(np.array(pos), np.array(faces), np.array(nrm, dtype=np.float64), None, closed=True, **kw)
 
 
 def merge(surfaces: list[Surface]) -> Surface:
@@ -89,7 +91,8 @@ def merge(surfaces: list[Surface]) -> Surface:
         np.concatenate([s.positions for s in surfaces]),
         np.concatenate([s.faces + o for s, o in zip(surfaces, offsets)]),
         np.concatenate([s.normals for s in surfaces]),
-        None, first.color, first.texture, first.occluder, first.roughness, first.metallic, first.name)
+        None, first.color, first.texture, first.occluder, first.roughness, first.metallic, first.name,
+        all(s.closed for s in surfaces))
 
 
 @dataclass
