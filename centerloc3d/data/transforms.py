@@ -1,0 +1,107 @@
+"""Geometric image transforms as 3x3 pixel maps, applied to images, labels and the projection matrix.
+
+Convention: pixel centres at integer coordinates (OpenCV's, the camera
+model's); ``A`` maps a homogeneous pixel of the source to the destination.
+``cv2.warpPerspective`` with the same ``A`` moves the image content exactly
+as ``A`` moves the labels, and the new projection matrix is ``A P``.
+A horizontal flip also mirrors the world (``x -> -x``, the 4x4 ``M``), so
+that the flipped camera is a proper camera again: ``P' = A P M``, 3D labels
+get ``x -> -x`` and ``perspective`` swaps, while the vertex indices stay (the
+base corner is still vertex 1).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from .sample import Sample
+
+WORLD_MIRROR = np.diag([-1.0, 1.0, 1.0, 1.0])
+
+
+def apply_homography(A: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``(..., 2)`` pixels mapped by ``A (3, 3)``."""
+    p = np.asarray(points, dtype=np.float64)
+    h = p @ A[:, :2].T + A[:, 2]
+    return h[..., :2] / h[..., 2:3]
+
+
+def letterbox_matrix(src_size, dst_size) -> np.ndarray:
+    """Uniform scale that fits ``src_size (w, h)`` into ``dst_size (W, H)``, centred (padding split evenly)."""
+    (w, h), (W, H) = src_size, dst_size
+    s = min(W / w, H / h)
+    tx = (W - s * w) / 2.0
+    ty = (H - s * h) / 2.0
+    # pixel centres: u' + 0.5 = s (u + 0.5) + t
+    return np.array([[s, 0.0, s * 0.5 - 0.5 + tx], [0.0, s, s * 0.5 - 0.5 + ty], [0.0, 0.0, 1.0]])
+
+
+def resize_matrix(src_size, dst_size) -> np.ndarray:
+    """Anisotropic scale from ``src_size (w, h)`` to ``dst_size (W, H)``."""
+    (w, h), (W, H) = src_size, dst_size
+    sx, sy = W / w, H / h
+    return np.array([[sx, 0.0, sx * 0.5 - 0.5], [0.0, sy, sy * 0.5 - 0.5], [0.0, 0.0, 1.0]])
+
+
+def hflip_matrix(width: int) -> np.ndarray:
+    """Horizontal flip of an image ``width`` pixels wide: ``u' = width - 1 - u``."""
+    return np.array([[-1.0, 0.0, width - 1.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def random_perspective_matrix(size, strength: float, rng: np.random.Generator) -> np.ndarray:
+    """A homography moving each image corner by up to ``strength`` x the image size (a change of view)."""
+    w, h = size
+    src = np.array([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]], dtype=np.float32)
+    jitter = rng.uniform(-strength, strength, size=(4, 2)) * np.array([w, h])
+    dst = (src + jitter).astype(np.float32)
+    return cv2.getPerspectiveTransform(src, dst).astype(np.float64)
+
+
+def warp_image(image: np.ndarray, A: np.ndarray, out_size, border_value=(0, 0, 0)) -> np.ndarray:
+    """Resample ``image`` by the pixel map ``A`` into ``out_size (W, H)``.
+
+    A strong reduction is first done with ``INTER_AREA`` (no aliasing); the
+    rest of the map is applied by ``warpPerspective``. The composition is
+    exact: the content moves by ``A``.
+    """
+    W, H = (int(v) for v in out_size)
+    scale = float(np.sqrt(abs(np.linalg.det(A[:2, :2])) / max(A[2, 2] ** 2, 1e-12)))
+    if scale < 0.7 and abs(A[2, 0]) < 1e-12 and abs(A[2, 1]) < 1e-12:
+        h, w = image.shape[:2]
+        sw, sh = max(1, int(round(w * scale))), max(1, int(round(h * scale)))
+        small = cv2.resize(image, (sw, sh), interpolation=cv2.INTER_AREA)
+        S = resize_matrix((w, h), (sw, sh))
+        image, A = small, A @ np.linalg.inv(S)
+    return cv2.warpPerspective(image, A, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                               borderValue=border_value)
+
+
+def warp_sample(sample: Sample, A: np.ndarray, out_size, border_value=(0, 0, 0), mirror: bool = False) -> Sample:
+    """Apply the pixel map ``A`` to a sample: image (resampled to ``out_size (W, H)``), labels and ``P``.
+
+    With ``mirror`` (a horizontal flip) the world is mirrored too, see the module doc.
+    """
+    image = warp_image(sample.image, A, out_size, border_value)
+    P = A @ sample.P
+    vertex3d, center3d, persp = sample.vertex3d, sample.center3d, sample.perspective
+    if mirror:
+        P = P @ WORLD_MIRROR
+        if vertex3d is not None:
+            vertex3d = vertex3d * np.array([-1.0, 1.0, 1.0])
+            center3d = center3d * np.array([-1.0, 1.0, 1.0])
+        persp = -persp
+    return replace(sample, image=image, P=P, A=A @ sample.A, vertex2d=apply_homography(A, sample.vertex2d),
+                   centroid2d=apply_homography(A, sample.centroid2d), perspective=persp,
+                   vertex3d=vertex3d, center3d=center3d)
+
+
+def to_input_size(sample: Sample, input_size, mode: str = "letterbox") -> Sample:
+    """Bring a sample to the network's input size by ``letterbox`` (official; grey padding) or ``resize``."""
+    if mode == "letterbox":
+        A = letterbox_matrix(sample.size, input_size)
+        return warp_sample(sample, A, input_size, border_value=(128, 128, 128))
+    if mode == "resize":
+        return warp_sample(sample, resize_matrix(sample.size, input_size), input_size)
+    raise ValueError(f"resize mode must be 'letterbox' or 'resize', got {mode!r}")

@@ -1,0 +1,83 @@
+"""Every augmentation keeps the projection matrix consistent with the labels."""
+import numpy as np
+import pytest
+
+from centerloc3d.data import AugmentConfig, augment, hflip, sample_from_labels, to_input_size
+from centerloc3d.data.transforms import letterbox_matrix, random_perspective_matrix, warp_sample
+from centerloc3d.geometry import box_from_base_point, boxes_from_vertices, project_points
+from centerloc3d.io.svld3d import DatasetLayout, read_annotation, read_calibration
+
+
+def load(root, iid):
+    import cv2
+
+    layout = DatasetLayout(root)
+    ann = read_annotation(layout.annotation(iid))
+    image = cv2.cvtColor(cv2.imread(str(layout.resolve_image(ann))), cv2.COLOR_BGR2RGB)
+    cam = read_calibration(layout.resolve_calibration(ann), ann.size[:2])
+    return sample_from_labels(image, cam.P, ann.objects, iid)
+
+
+def reprojection_error(s):
+    return np.abs(project_points(s.P, s.vertex3d) - s.vertex2d).max()
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_random_chains_keep_labels_on_the_projection(tiny_dataset, seed):
+    s = load(tiny_dataset, f"tiny_{seed % 6:06d}")
+    assert len(s) > 0 and reprojection_error(s) < 1e-3
+    cfg = AugmentConfig(flip=0.5, perspective=1.0, perspective_strength=0.08)
+    out = to_input_size(augment(s, cfg, np.random.default_rng(seed)), (512, 512))
+    assert out.image.shape == (512, 512, 3)
+    assert reprojection_error(out) < 0.5  # the acceptance bound; in fact ~1e-9
+    assert np.abs(project_points(out.P, out.center3d) - out.centroid2d).max() < 0.5
+    # the pixel map A composes every step: labels of the original map onto the result
+    from centerloc3d.data.transforms import apply_homography
+
+    np.testing.assert_allclose(apply_homography(out.A, s.vertex2d), out.vertex2d, atol=1e-6)
+
+
+def test_flip_swaps_perspective_keeps_order_and_mirrors_the_world(tiny_dataset):
+    s = load(tiny_dataset, "tiny_000001")
+    f = hflip(s)
+    np.testing.assert_array_equal(f.perspective, -s.perspective)
+    np.testing.assert_allclose(f.vertex2d[..., 0], s.size[0] - 1 - s.vertex2d[..., 0])
+    np.testing.assert_allclose(f.vertex3d[..., 0], -s.vertex3d[..., 0])
+    assert np.linalg.det(f.P[:, :3]) > 0  # still a proper camera
+    # the official order holds in the flipped frame: the box rebuilt from its base point is the label
+    yaw = boxes_from_vertices(f.vertex3d)[:, 6]
+    rebuilt = box_from_base_point(f.P, f.base_point, f.dims, f.perspective, yaw)
+    np.testing.assert_allclose(rebuilt, f.vertex3d, atol=2e-4)  # labels keep 1e-4 px
+    # and the image content moved with it: flipping twice is the identity
+    ff = hflip(f)
+    np.testing.assert_array_equal(ff.image, s.image)
+    np.testing.assert_allclose(ff.P, s.P, atol=1e-9)
+
+
+def test_letterbox_keeps_aspect_and_pads_evenly():
+    A = letterbox_matrix((1920, 1080), (512, 512))
+    s = 512 / 1920
+    corners = np.array([[-0.5, -0.5, 1], [1919.5, 1079.5, 1]]) @ A.T
+    np.testing.assert_allclose(corners[:, :2], [[-0.5, 112 - 0.5], [511.5, 112 + 1080 * s - 0.5]])
+
+
+def test_perspective_warp_moves_image_content_like_the_labels():
+    rng = np.random.default_rng(0)
+    image = np.zeros((200, 300, 3), np.uint8)
+    image[95:106, 145:156] = 255  # a white square around (150, 100)
+    from centerloc3d.data.sample import Sample
+
+    s = Sample(image, np.eye(3, 4), np.eye(3), np.zeros(1, int), np.full((1, 8, 2), [150.0, 100.0]),
+               np.array([[150.0, 100.0]]), np.ones((1, 3)), np.ones(1), None, None)
+    A = random_perspective_matrix((300, 200), 0.1, rng)
+    w = warp_sample(s, A, (300, 200))
+    ys, xs = np.nonzero(w.image[..., 0] > 127)
+    np.testing.assert_allclose([xs.mean(), ys.mean()], w.centroid2d[0], atol=0.6)
+
+
+def test_color_jitter_changes_colours_only(tiny_dataset):
+    s = load(tiny_dataset, "tiny_000002")
+    out = augment(s, AugmentConfig(color_jitter=0.4, hue=10, flip=0.0, perspective=0.0), np.random.default_rng(3))
+    assert not np.array_equal(out.image, s.image)
+    np.testing.assert_array_equal(out.P, s.P)
+    np.testing.assert_array_equal(out.vertex2d, s.vertex2d)

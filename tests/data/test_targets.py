@@ -1,0 +1,93 @@
+"""Training targets: Gaussian radius, splats, and the encode -> read back round trip."""
+import math
+
+import numpy as np
+import pytest
+
+from centerloc3d.data import encode_targets, gaussian_radius, sample_from_labels, to_input_size
+from centerloc3d.data.targets import STRIDE, draw_gaussian
+from centerloc3d.geometry import backproject_points
+
+
+def iou_shifted(h, w, r, case):
+    """IoU of CornerNet's three cases at corner displacement r (independent formulas)."""
+    if case == 1:  # one corner inside, one outside: same size box shifted by r in x and y
+        inter = max(h - r, 0) * max(w - r, 0)
+        return inter / (2 * h * w - inter)
+    if case == 2:  # both corners inside: box shrunk by r on every side
+        return max(h - 2 * r, 0) * max(w - 2 * r, 0) / (h * w)
+    return h * w / ((h + 2 * r) * (w + 2 * r))  # both outside: grown by r
+
+
+@pytest.mark.parametrize("h,w", [(10, 10), (4, 30), (50, 12), (2.5, 3.5)])
+def test_gaussian_radius_is_the_largest_safe_displacement(h, w):
+    r = gaussian_radius(h, w, 0.7)
+    ious = [iou_shifted(h, w, r, c) for c in (1, 2, 3)]
+    assert min(ious) == pytest.approx(0.7, abs=1e-9)  # one case is exactly at the bound
+    assert all(iou >= 0.7 - 1e-9 for iou in ious)
+    assert min(iou_shifted(h, w, r * 1.01, c) for c in (1, 2, 3)) < 0.7
+
+
+def test_draw_gaussian_peak_and_clipping():
+    hm = np.zeros((10, 12), np.float32)
+    draw_gaussian(hm, (0, 9), 3)  # a corner: clipped
+    assert hm[9, 0] == 1.0 and hm.max() == 1.0
+    sigma = 7 / 6
+    assert hm[9, 1] == pytest.approx(math.exp(-1 / (2 * sigma ** 2)), rel=1e-6)
+    draw_gaussian(hm, (5, 5), 0)
+    assert hm[5, 5] == 1.0 and hm[5, 6] < 0.5
+
+
+def test_targets_read_back_to_the_labels(tiny_dataset):
+    import cv2
+
+    from centerloc3d.io.svld3d import DatasetLayout, read_annotation, read_calibration
+
+    layout = DatasetLayout(tiny_dataset)
+    checked = 0
+    for iid in layout.annotation_ids():
+        ann = read_annotation(layout.annotation(iid))
+        image = cv2.cvtColor(cv2.imread(str(layout.resolve_image(ann))), cv2.COLOR_BGR2RGB)
+        cam = read_calibration(layout.resolve_calibration(ann), ann.size[:2])
+        s = to_input_size(sample_from_labels(image, cam.P, ann.objects, iid), (512, 512))
+        t = encode_targets(s, max_objects=64)
+        n = int(t["mask"].sum())
+        h, w = t["heatmap"].shape[1:]
+        ind = t["ind"][:n]
+        cells = np.stack([ind % w, ind // w], -1)
+        # peaks of the heatmap are exactly the object cells
+        assert np.all(t["heatmap"][t["cls"][:n], cells[:, 1], cells[:, 0]] == 1.0)
+        centroid = (cells + t["offset"][:n]) * STRIDE
+        verts = t["vertex"][:n].reshape(n, 8, 2) * np.array(s.size)
+        # match objects kept by their centroid (all are inside the map here)
+        assert n == len(s)
+        np.testing.assert_allclose(verts, s.vertex2d, atol=0.5)
+        xyz = backproject_points(s.P, centroid[:, None, :], (t["size"][:n, 2] / 2)[:, None])[:, 0]
+        np.testing.assert_allclose(xyz, s.center3d, atol=0.01)  # 1 cm
+        np.testing.assert_allclose(t["base_point"][:n], s.vertex2d[:, 1], atol=1e-3)
+        checked += n
+    assert checked > 20
+
+
+def test_objects_beyond_the_map_or_the_limit_are_left_out(tiny_dataset):
+    import cv2
+
+    from centerloc3d.io.svld3d import DatasetLayout, read_annotation, read_calibration
+
+    layout = DatasetLayout(tiny_dataset)
+    ann = read_annotation(layout.annotation("tiny_000000"))
+    image = cv2.cvtColor(cv2.imread(str(layout.resolve_image(ann))), cv2.COLOR_BGR2RGB)
+    cam = read_calibration(layout.resolve_calibration(ann), ann.size[:2])
+    s = to_input_size(sample_from_labels(image, cam.P, ann.objects), (512, 512))
+    assert encode_targets(s, max_objects=2)["mask"].sum() == 2
+    s.centroid2d[0] = (-50.0, 10.0)
+    assert encode_targets(s)["mask"].sum() == len(s) - 1
+
+
+def test_input_size_must_divide_by_the_stride(tiny_dataset):
+    from centerloc3d.data.sample import Sample
+
+    s = Sample(np.zeros((10, 10, 3), np.uint8), np.eye(3, 4), np.eye(3), np.zeros(0, int), np.zeros((0, 8, 2)),
+               np.zeros((0, 2)), np.zeros((0, 3)), np.zeros(0), None, None)
+    with pytest.raises(ValueError, match="divisible"):
+        encode_targets(s)
