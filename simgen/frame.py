@@ -71,23 +71,37 @@ def add_sky(color: np.ndarray, alpha: np.ndarray, camera: CameraModel, top, hori
     return color
 
 
+_NOISE_BANK: dict = {}
+_NOISE_SLACK = 1 << 16
+
+
+def noise_bank(size: int) -> np.ndarray:
+    """A fixed bank of ``size + 65536`` standard normal values as int16 in units of 1/16 (made once per process)."""
+    if size not in _NOISE_BANK:
+        g = np.random.default_rng(20221130)
+        _NOISE_BANK.clear()
+        _NOISE_BANK[size] = np.round(16 * g.standard_normal(size + _NOISE_SLACK, dtype=np.float32)).astype(np.int16)
+    return _NOISE_BANK[size]
+
+
 def camera_effects(image: np.ndarray, scene: SceneConfig, rng) -> tuple[np.ndarray, int]:
     """Exposure, blur and sensor noise on a uint8 image; returns it and the JPEG quality to encode it with.
 
-    The noise comes from OpenCV's generator seeded from ``rng`` (fast and deterministic per frame).
+    Sensor noise is Gaussian, read from a fixed bank at an offset drawn from
+    ``rng`` (generating millions of normal values per frame would cost more
+    than the rendering of the frame's vehicles).
     """
     a = scene.appearance
-    img = cv2.convertScaleAbs(image, alpha=a.exposure.sample(rng))
+    exposure = a.exposure.sample(rng)
     sigma = a.blur.sample(rng)
-    if sigma > 0.05:
-        img = cv2.GaussianBlur(img, (0, 0), sigma)
     noise_std = a.noise_std.sample(rng)
-    noise_seed = int(rng.integers(2**31 - 1))
-    if noise_std > 0:
-        cv2.setRNGSeed(noise_seed)
-        noise = np.empty(img.shape, dtype=np.int16)
-        cv2.randn(noise, 0.0, noise_std)
-        img = cv2.add(img, noise, dtype=cv2.CV_8U)
+    offset = int(rng.integers(_NOISE_SLACK))
+    img = cv2.GaussianBlur(image, (0, 0), sigma) if sigma > 0.05 else image
+    if noise_std > 0:  # exposure and noise in one saturating pass (blur and exposure commute)
+        noise = noise_bank(img.size)[offset:offset + img.size].reshape(img.shape)
+        img = cv2.addWeighted(img, exposure, noise, noise_std / 16.0, 0.0, dtype=cv2.CV_8U)
+    else:
+        img = cv2.convertScaleAbs(img, alpha=exposure)
     quality = int(round(a.jpeg_quality.sample(rng)))
     return img, quality
 

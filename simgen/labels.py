@@ -65,16 +65,17 @@ def label_vehicles(camera: CameraModel, vehicles, instances: np.ndarray | None, 
         ``truncation`` and ``yaw`` (rad).
     """
     labels = []
-    counts = np.bincount(instances.ravel(), minlength=len(vehicles) + 1) if instances is not None else None
     for k, veh in enumerate(vehicles, 1):
         persp = str(perspective_from_center(veh.center))
         v3 = box_vertices(veh.center, veh.dims, veh.yaw, persp)
         v2 = project_points(camera.P, v3)
         hull = silhouette(v2)
         trunc = truncation(hull, camera.image_size)
-        if counts is not None:
-            own, _ = rasterize(hull, camera.image_size)
-            vis = float(min(counts[k] / max(own.sum(), 1), 1.0))
+        if instances is not None:
+            own, (x0, y0) = rasterize(hull, camera.image_size)
+            # vehicle k's pixels all lie inside its silhouette's bounding box (the crop of ``own``)
+            shown = np.count_nonzero(instances[y0:y0 + own.shape[0], x0:x0 + own.shape[1]] == k)
+            vis = float(min(shown / max(own.sum(), 1), 1.0))
         else:
             vis = 1.0
         v2r = np.round(v2, digits)

@@ -212,7 +212,7 @@ class Renderer:
             raise ValueError("shadows need shading='pbr'")
         flags = pr.RenderFlags.RGBA | (pr.RenderFlags.FLAT if self.shading == "lambert" else 0)
         flags |= pr.RenderFlags.SHADOWS_DIRECTIONAL if shadows else 0
-        rgba, _ = self.renderer.render(scene, flags=flags)
+        rgba, depth = self.renderer.render(scene, flags=flags)
         seg_map = {node: (0, 0, 0) for node in occluders}
         for k, nodes in enumerate(vehicle_nodes, 1):
             for node in nodes:
@@ -222,4 +222,6 @@ class Renderer:
             instances = seg[..., 0].astype(np.int32) + 256 * seg[..., 1].astype(np.int32)
         else:
             instances = np.zeros(self.image_size[::-1], dtype=np.int32)
-        return RenderOutput(color=np.ascontiguousarray(rgba[..., :3]), alpha=rgba[..., 3] > 0, instances=instances)
+        # OSMesa returns RGB only: where nothing was drawn the depth buffer holds 0
+        alpha = rgba[..., 3] > 0 if rgba.shape[-1] == 4 else depth > 0
+        return RenderOutput(color=np.ascontiguousarray(rgba[..., :3]), alpha=alpha, instances=instances)

@@ -63,36 +63,32 @@ def quads(rects: np.ndarray, z: float, **kw) -> Surface:
     return Surface(pos, faces, np.tile([0.0, 0.0, 1.0], (len(pos), 1)), None, **kw)
 
 
+# the six faces of a box: outward normal and 4 corners (x, y, z selectors: 0 = lo, 1 = hi), counter-clockwise from outside
+_BOX_FACES = (
+    ((1, 0, 0), ((1, 0, 0), (1, 1, 0), (1, 1, 1), (1, 0, 1))),
+    ((-1, 0, 0), ((0, 1, 0), (0, 0, 0), (0, 0, 1), (0, 1, 1))),
+    ((0, 1, 0), ((1, 1, 0), (0, 1, 0), (0, 1, 1), (1, 1, 1))),
+    ((0, -1, 0), ((0, 0, 0), (1, 0, 0), (1, 0, 1), (0, 0, 1))),
+    ((0, 0, 1), ((0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1))),
+    ((0, 0, -1), ((0, 1, 0), (1, 1, 0), (1, 0, 0), (0, 0, 0))),
+)
+_BOX_SELECT = np.array([c for _, corners in _BOX_FACES for c in corners], dtype=bool)  # (24, 3)
+_BOX_NORMALS = np.repeat(np.array([n for n, _ in _BOX_FACES], dtype=np.float64), 4, axis=0)  # (24, 3)
+_BOX_TRIS = np.array([[4 * k, 4 * k + 1, 4 * k + 2] for k in range(6)] + [[4 * k, 4 * k + 2, 4 * k + 3] for k in range(6)])
+
+
+def boxes_surface(lo, hi, **kw) -> Surface:
+    """Axis-aligned boxes ``lo (N, 3)`` .. ``hi (N, 3)`` (m) as one flat-shaded closed surface (24 vertices each)."""
+    lo = np.asarray(lo, dtype=np.float64).reshape(-1, 3)
+    hi = np.asarray(hi, dtype=np.float64).reshape(-1, 3)
+    pos = np.where(_BOX_SELECT[None], hi[:, None, :], lo[:, None, :]).reshape(-1, 3)
+    faces = (_BOX_TRIS[None] + 24 * np.arange(len(lo))[:, None, None]).reshape(-1, 3)
+    return Surface(pos, faces, np.tile(_BOX_NORMALS, (len(lo), 1)), None, closed=True, **kw)
+
+
 def box_surface(lo, hi, **kw) -> Surface:
-    """An axis-aligned box with flat-shaded faces (24 vertices)."""
-    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
-    faces_def = [  # (normal, 4 corners as (x, y, z) selectors 0 = lo, 1 = hi), counter-clockwise seen from outside
-        ((1, 0, 0), [(1, 0, 0), (1, 1, 0), (1, 1, 1), (1, 0, 1)]),
-        ((-1, 0, 0), [(0, 1, 0), (0, 0, 0), (0, 0, 1), (0, 1, 1)]),
-        ((0, 1, 0), [(1, 1, 0), (0, 1, 0), (0, 1, 1), (1, 1, 1)]),
-        ((0, -1, 0), [(0, 0, 0), (1, 0, 0), (1, 0, 1), (0, 0, 1)]),
-        ((0, 0, 1), [(0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]),
-        ((0, 0, -1), [(0, 1, 0), (1, 1, 0), (1, 0, 0), (0, 0, 0)]),
-    ]
-    pos, nrm, faces = [], [], []
-    for k, (n, corners) in enumerate(faces_def):
-        for c in corners:
-            pos.append([hi[i] if c[i] else lo[i] for i in range(3)])
-            nrm.append(n)
-        faces += [[4 * k, 4 * k + 1, 4 * k + 2], [4 * k, 4 * k + 2, 4 * k + 3]]
-    return Surface(np.array(pos), np.array(faces), np.array(nrm, dtype=np.float64), None, closed=True, **kw)
-
-
-def merge(surfaces: list[Surface]) -> Surface:
-    """Concatenate surfaces that share the first one's material."""
-    first = surfaces[0]
-    offsets = np.cumsum([0] + [len(s.positions) for s in surfaces[:-1]])
-    return Surface(
-        np.concatenate([s.positions for s in surfaces]),
-        np.concatenate([s.faces + o for s, o in zip(surfaces, offsets)]),
-        np.concatenate([s.normals for s in surfaces]),
-        None, first.color, first.texture, first.occluder, first.roughness, first.metallic, first.name,
-        all(s.closed for s in surfaces))
+    """One axis-aligned box (see :func:`boxes_surface`)."""
+    return boxes_surface([lo], [hi], **kw)
 
 
 @dataclass
@@ -141,11 +137,14 @@ def build_world(scene: SceneConfig, y_range: tuple[float, float], rng: np.random
         spans = sorted((c.offset, c.offset + c.lanes * lw) for c in road.carriageways)
         xs = [spans[0][0] - road.shoulder - 0.3, spans[-1][1] + road.shoulder + 0.3]
         xs += [0.5 * (a[1] + b[0]) for a, b in zip(spans, spans[1:]) if b[0] - a[1] > 0.6]
-        rails = [box_surface((x - 0.12, -50, 0.45), (x + 0.12, y1 + 1500, 0.8)) for x in xs]
-        posts = [box_surface((x - 0.08, y, 0.0), (x + 0.08, y + 0.16, 0.6)) for x in xs for y in np.arange(y0 - 20, y1 + 200, 4.0)]
-        surfaces.append(merge(rails + posts))
-        surfaces[-1].color, surfaces[-1].occluder, surfaces[-1].metallic, surfaces[-1].roughness = (0.7, 0.72, 0.75, 1), True, 0.6, 0.4
-        surfaces[-1].name = "barriers"
+        xs = np.asarray(xs)
+        rails_lo = np.stack([xs - 0.12, np.full_like(xs, -50.0), np.full_like(xs, 0.45)], -1)
+        rails_hi = np.stack([xs + 0.12, np.full_like(xs, y1 + 1500), np.full_like(xs, 0.8)], -1)
+        px, py = (a.ravel() for a in np.meshgrid(xs, np.arange(y0 - 20, y1 + 200, 4.0)))
+        posts_lo = np.stack([px - 0.08, py, np.zeros_like(px)], -1)
+        posts_hi = np.stack([px + 0.08, py + 0.16, np.full_like(px, 0.6)], -1)
+        surfaces.append(boxes_surface(np.concatenate([rails_lo, posts_lo]), np.concatenate([rails_hi, posts_hi]),
+                                      color=(0.7, 0.72, 0.75, 1), occluder=True, metallic=0.6, roughness=0.4, name="barriers"))
     surfaces += _props(lo - road.shoulder - 4, hi + road.shoulder + 4, y0, y1, urban, rng)
     return World(surfaces=surfaces,
                  sky_top=tuple(np.clip(np.array([0.35, 0.55, 0.85]) * rng.uniform(0.8, 1.1), 0, 1)),
@@ -168,17 +167,17 @@ def _props(x_left: float, x_right: float, y0: float, y1: float, urban: bool, rng
             y += width + gap
     surfaces = []
     colors = [(0.6, 0.55, 0.5, 1), (0.7, 0.68, 0.62, 1), (0.5, 0.5, 0.55, 1)] if urban else [(0.16, 0.3, 0.12, 1), (0.22, 0.36, 0.15, 1)]
+    blocks = np.asarray(blocks).reshape(-1, 5)
     for k, col in enumerate(colors):
-        mine = [b for i, b in enumerate(blocks) if i % len(colors) == k]
-        if mine:
-            s = merge([box_surface((b[0], b[2], 0.0), (b[1], b[3], b[4])) for b in mine])
-            s.color, s.occluder, s.name = col, True, "props"
-            surfaces.append(s)
-    far = [box_surface((x, y1 + 700 + rng.uniform(0, 200), 0.0), (x + rng.uniform(20, 60), y1 + 760 + rng.uniform(0, 200), rng.uniform(10, 60)))
-           for x in np.arange(-700, 700, 45.0)]
-    s = merge(far)
-    s.color, s.name = (0.55, 0.6, 0.65, 1), "skyline"
-    surfaces.append(s)
+        mine = blocks[k::len(colors)]
+        if len(mine):
+            surfaces.append(boxes_surface(np.stack([mine[:, 0], mine[:, 2], np.zeros(len(mine))], -1),
+                                          np.stack([mine[:, 1], mine[:, 3], mine[:, 4]], -1), color=col, occluder=True, name="props"))
+    x = np.arange(-700, 700, 45.0)
+    y = y1 + 700 + rng.uniform(0, 200, size=len(x))
+    lo = np.stack([x, y, np.zeros_like(x)], -1)
+    hi = np.stack([x + rng.uniform(20, 60, size=len(x)), y + rng.uniform(40, 80, size=len(x)), rng.uniform(10, 60, size=len(x))], -1)
+    surfaces.append(boxes_surface(lo, hi, color=(0.55, 0.6, 0.65, 1), name="skyline"))
     return surfaces
 
 

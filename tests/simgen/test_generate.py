@@ -147,3 +147,27 @@ def test_preview_draws_the_ground_truth(tmp_path, small_scene):
     assert r.returncode == 0, r.stderr
     img = cv2.imread(str(out))
     assert img.shape == (270, 480, 3)
+
+
+def test_worker_processes_write_the_same_dataset(tmp_path, small_scene):
+    one, two = tmp_path / "one", tmp_path / "two"
+    generate(small_scene, 4, one, seed=3, masks=True, progress=False)
+    r = subprocess.run([str(SIMGEN), "generate", "--scene", str(small_scene), "--num", "4", "--out", str(two),
+                        "--seed", "3", "--masks", "--workers", "2", "--quiet"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert files(one) == files(two)
+
+
+def test_osmesa_backend_renders_the_same_labels(tmp_path, small_scene):
+    egl, osm = tmp_path / "egl", tmp_path / "osmesa"
+    for out, backend in ((egl, "egl"), (osm, "osmesa")):
+        r = subprocess.run([str(SIMGEN), "generate", "--scene", str(small_scene), "--num", "1", "--out", str(out),
+                            "--seed", "0", "--masks", "--backend", backend, "--quiet"], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+    xml = "Annotations/small_000000.xml"
+    a, b = (read_annotation(d / xml) for d in (egl, osm))
+    for oa, ob in zip(a.objects, b.objects):
+        np.testing.assert_array_equal(oa.vertex2d, ob.vertex2d)  # labels are analytic
+        assert abs(float(oa.extra["visibility"]) - float(ob.extra["visibility"])) < 0.02
+    ma, mb = (cv2.imread(str(d / "Masks" / "small_000000.png"), cv2.IMREAD_UNCHANGED) for d in (egl, osm))
+    assert (ma != mb).mean() < 0.002  # the two rasterisers agree on all but a few edge pixels

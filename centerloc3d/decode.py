@@ -1,0 +1,169 @@
+"""From CenterLoc3D head outputs to 3D boxes in the original image (paper section 3.3, inference).
+
+Peaks of the class heatmaps (3x3 max-pool NMS, one top-K over all classes and
+cells, score threshold) give the objects; at each peak the heads give the
+sub-cell offset of the 2D centroid, the 8 projected vertices and the
+dimensions. The 3D centroid is the back-projection of the 2D centroid onto the
+horizontal plane at half the predicted height (paper eq. 6), with the input
+image's matrix (equivalently the original matrix and the original pixels).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .geometry import backproject_points, box_2d, box_vertices, perspective_from_center
+from .io.svld3d import Annotation, ObjectLabel
+from .losses.regression import gather_feature
+
+CLASS_NAMES = ("Car", "Truck", "Bus")
+STRIDE = 4
+
+
+@dataclass
+class Detections:
+    """The detections of one image (NumPy, float64); pixels of the ORIGINAL image, metres.
+
+    Attributes:
+        cls: ``(N,)`` int64 class indices into ``class_names``.
+        score: ``(N,)`` heatmap peak values, descending.
+        centroid2d: ``(N, 2)`` 2D centroid (px).
+        vertex2d: ``(N, 8, 2)`` projected vertices in the official order (px).
+        dims: ``(N, 3)`` ``(l, w, h)`` (m).
+        center3d: ``(N, 3)`` box centre (m), z = h / 2.
+        box3d: ``(N, 7)`` ``(x, y, z_centre, l, w, h, yaw = 0)``.
+        class_names: names of the class indices.
+    """
+
+    cls: np.ndarray
+    score: np.ndarray
+    centroid2d: np.ndarray
+    vertex2d: np.ndarray
+    dims: np.ndarray
+    center3d: np.ndarray
+    box3d: np.ndarray
+    class_names: tuple = field(default=CLASS_NAMES)
+
+    def __len__(self) -> int:
+        return len(self.score)
+
+    @property
+    def names(self) -> list[str]:
+        """Class names of the detections."""
+        return [self.class_names[int(c)] for c in self.cls]
+
+
+def _apply_homography(A: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """``A (B, 3, 3)`` applied to ``points (B, M, 2)`` (homogeneous, then dehomogenised)."""
+    hom = torch.cat([points, torch.ones_like(points[..., :1])], -1) @ A.transpose(-1, -2)
+    return hom[..., :2] / hom[..., 2:]
+
+
+@torch.no_grad()
+def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 0.1,
+           class_names=CLASS_NAMES, stride: int = STRIDE, min_dim: float = 1e-2,
+           drop_above_horizon: bool = True) -> list[Detections]:
+    """Decode a batch of head outputs into per-image detections in original-image pixels.
+
+    Args:
+        outputs: ``{heatmap (B, C, h, w) probabilities, offset (B, 2, h, w) cells,
+            vertex (B, 16, h, w) normalised by the input size (W_in, H_in) = stride * (w, h),
+            size (B, 3, h, w) metres}``.
+        P_input: ``(B, 3, 4)`` (or ``(3, 4)``) projection matrix of the INPUT image.
+        A_to_input: ``(B, 3, 3)`` (or ``(3, 3)``) homogeneous map from original pixels
+            to input pixels (letterbox: scale and shift).
+        K: at most this many peaks per image (over all classes).
+        score_threshold: peaks with a score below it are dropped.
+        class_names: names of the heatmap channels.
+        stride: output stride (input pixels per output cell).
+        min_dim: predicted dimensions are clamped to at least this (m), so that
+            every detection is a valid box.
+        drop_above_horizon: drop detections whose centroid back-projects behind
+            the camera (at or above the horizon of the plane z = h / 2).
+
+    Returns:
+        One :class:`Detections` per image, sorted by descending score.
+    """
+    heat = outputs["heatmap"]
+    b, c, h, w = heat.shape
+    if len(class_names) != c:
+        raise ValueError(f"decode: {len(class_names)} class names for a heatmap of {c} channels")
+    dev = heat.device
+    P = torch.as_tensor(P_input, device=dev, dtype=torch.float64)
+    A = torch.as_tensor(A_to_input, device=dev, dtype=torch.float64)
+    P = P.expand(b, 3, 4) if P.shape == (3, 4) else P
+    A = A.expand(b, 3, 3) if A.shape == (3, 3) else A
+    if P.shape != (b, 3, 4) or A.shape != (b, 3, 3):
+        raise ValueError(f"decode expects P_input (B, 3, 4) and A_to_input (B, 3, 3) with B={b}; "
+                         f"got {tuple(P.shape)} and {tuple(A.shape)}")
+
+    # peaks: 3x3 max-pool NMS, then one top-K over classes x cells
+    pooled = F.max_pool2d(heat, kernel_size=3, stride=1, padding=1)
+    peaks = heat * (pooled == heat).to(heat.dtype)
+    k = min(int(K), c * h * w)
+    score, index = peaks.reshape(b, -1).topk(k, dim=1)
+    cls = index // (h * w)
+    cell = index % (h * w)
+    ys, xs = (cell // w).to(torch.float64), (cell % w).to(torch.float64)
+
+    offset = gather_feature(outputs["offset"], cell).to(torch.float64)            # (B, k, 2)
+    vertex = gather_feature(outputs["vertex"], cell).to(torch.float64)            # (B, k, 16)
+    dims = gather_feature(outputs["size"], cell).to(torch.float64).clamp_min(min_dim)
+    input_size = torch.tensor([stride * w, stride * h], dtype=torch.float64, device=dev)
+
+    centroid_in = (torch.stack([xs, ys], -1) + offset) * stride                   # (B, k, 2) input px
+    vertex_in = vertex.reshape(b, k, 8, 2) * input_size                          # (B, k, 8, 2) input px
+    center3d, depth = backproject_points(P, centroid_in, dims[..., 2] / 2.0, return_depth=True)
+
+    A_inv = torch.linalg.inv(A)
+    centroid = _apply_homography(A_inv, centroid_in)
+    vertex2d = _apply_homography(A_inv, vertex_in.reshape(b, k * 8, 2)).reshape(b, k, 8, 2)
+    box3d = torch.cat([center3d, dims, torch.zeros_like(dims[..., :1])], -1)
+
+    keep = score >= score_threshold
+    if drop_above_horizon:
+        keep &= depth > 0
+    arrays = {"cls": cls, "score": score.to(torch.float64), "centroid2d": centroid, "vertex2d": vertex2d,
+              "dims": dims, "center3d": center3d, "box3d": box3d}
+    arrays = {name: a.cpu().numpy() for name, a in arrays.items()}
+    keep = keep.cpu().numpy()
+    names = tuple(class_names)
+    return [Detections(**{name: a[i][keep[i]] for name, a in arrays.items()}, class_names=names) for i in range(b)]
+
+
+def detections_to_annotation(det: Detections, image_filename: str, calibfile: str, image_size) -> Annotation:
+    """An SVLD-3D :class:`~centerloc3d.io.svld3d.Annotation` of the detections of one image.
+
+    Write it with :func:`centerloc3d.io.svld3d.write_annotation` to open the
+    predictions in LabelImg-3D. Per object: ``bbox2d`` = enclosing rectangle of
+    the predicted vertices (not clipped), ``base_point`` = vertex 1,
+    ``perspective`` from the sign of the 3D centre's x
+    (:func:`~centerloc3d.geometry.perspective_from_center`), ``vertex3d`` =
+    :func:`~centerloc3d.geometry.box_vertices` of the 3D centre and dimensions
+    (yaw 0), ``veh_loc_2d`` = the decoded centroid, extra tag ``score``.
+
+    Args:
+        det: detections of the image (original pixels).
+        image_filename: recorded ``filename`` string.
+        calibfile: recorded ``calibfile`` string.
+        image_size: ``(width, height)`` or ``(width, height, depth)`` of the original image.
+    """
+    size = tuple(int(s) for s in image_size)
+    if len(size) == 2:
+        size = (*size, 3)
+    if len(size) != 3:
+        raise ValueError(f"image_size must be (width, height) or (width, height, depth), got {image_size!r}")
+    objects = []
+    if len(det):
+        perspective = perspective_from_center(det.center3d)
+        vertex3d = box_vertices(det.center3d, det.dims, 0.0, perspective)
+        bbox = box_2d(det.vertex2d)
+        for i in range(len(det)):
+            objects.append(ObjectLabel(
+                type=det.class_names[int(det.cls[i])], bbox2d=bbox[i], vertex2d=det.vertex2d[i].copy(),
+                dims=det.dims[i].copy(), perspective=str(perspective[i]), base_point=det.vertex2d[i, 1].copy(),
+                vertex3d=vertex3d[i], centroid2d=det.centroid2d[i].copy(), extra={"score": repr(float(det.score[i]))}))
+    return Annotation(filename=image_filename, calibfile=calibfile, size=size, objects=objects)

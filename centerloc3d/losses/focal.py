@@ -1,0 +1,41 @@
+"""The CornerNet / CenterNet penalty-reduced focal loss on class heatmaps."""
+from __future__ import annotations
+
+import torch
+
+
+def focal_loss(pred: torch.Tensor, gt: torch.Tensor, alpha: float = 2.0, beta: float = 4.0,
+               eps: float = 1e-6) -> torch.Tensor:
+    """Penalty-reduced pixel-wise focal loss (CornerNet eq. 1, CenterNet, paper section 3.3).
+
+    With ``p`` the predicted probability and ``y`` the Gaussian-splatted target::
+
+        pos (y == 1):  -(1 - p)^alpha log(p)
+        neg (y < 1):   -(1 - y)^beta p^alpha log(1 - p)
+        loss = (sum pos + sum neg) / max(number of positives, 1)
+
+    so with no positive the loss is the (finite) negative part alone.
+
+    Args:
+        pred: ``(B, C, h, w)`` probabilities (after the sigmoid); clamped to
+            ``[eps, 1 - eps]`` before the logarithms (half precision is computed in float32).
+        gt: ``(B, C, h, w)`` target heatmap in ``[0, 1]``, peaks exactly 1.
+        alpha: focusing exponent on the prediction (2 in the paper).
+        beta: exponent of the penalty reduction around the peaks (4 in the paper).
+        eps: clamp for the probabilities.
+
+    Returns:
+        Scalar tensor.
+    """
+    if pred.shape != gt.shape:
+        raise ValueError(f"focal_loss expects pred and gt of one shape (B, C, h, w); got {tuple(pred.shape)} and {tuple(gt.shape)}")
+    if pred.dtype in (torch.float16, torch.bfloat16):  # 1 - eps must stay below 1
+        pred = pred.float()
+    p = pred.clamp(eps, 1.0 - eps)
+    gt = gt.to(p.dtype)
+    pos = gt.eq(1).to(p.dtype)
+    neg = 1.0 - pos
+    pos_loss = torch.log(p) * torch.pow(1.0 - p, alpha) * pos
+    neg_loss = torch.log(1.0 - p) * torch.pow(p, alpha) * torch.pow(1.0 - gt, beta) * neg
+    num_pos = pos.sum().clamp_min(1.0)
+    return -(pos_loss.sum() + neg_loss.sum()) / num_pos

@@ -1,0 +1,60 @@
+"""Focal loss: a hand-computed case, an independent NumPy reference, no positives."""
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from centerloc3d.losses import focal_loss
+
+
+def reference_focal(pred, gt, alpha=2.0, beta=4.0):
+    pred, gt = np.asarray(pred, np.float64).ravel(), np.asarray(gt, np.float64).ravel()
+    total, npos = 0.0, 0
+    for p, y in zip(pred, gt):
+        if y == 1.0:
+            total -= (1 - p) ** alpha * math.log(p)
+            npos += 1
+        else:
+            total -= (1 - y) ** beta * p ** alpha * math.log(1 - p)
+    return total / max(npos, 1)
+
+
+def test_hand_computed_2x2():
+    pred = torch.tensor([[[[0.9, 0.2], [0.1, 0.3]]]], dtype=torch.float64)
+    gt = torch.tensor([[[[1.0, 0.5], [0.0, 0.8]]]], dtype=torch.float64)
+    expected = -(0.1 ** 2 * math.log(0.9) + 0.5 ** 4 * 0.2 ** 2 * math.log(0.8)
+                 + 1.0 * 0.1 ** 2 * math.log(0.9) + 0.2 ** 4 * 0.3 ** 2 * math.log(0.7))
+    assert focal_loss(pred, gt).item() == pytest.approx(expected, rel=1e-12)
+
+
+def test_matches_numpy_reference():
+    g = torch.Generator().manual_seed(0)
+    pred = torch.rand(2, 3, 6, 5, generator=g, dtype=torch.float64) * 0.98 + 0.01
+    gt = torch.rand(2, 3, 6, 5, generator=g, dtype=torch.float64) * 0.9
+    gt[0, 1, 2, 3] = gt[1, 0, 0, 0] = gt[1, 2, 5, 4] = 1.0
+    for alpha, beta in ((2, 4), (1.5, 3)):
+        ours = focal_loss(pred, gt, alpha=alpha, beta=beta).item()
+        assert ours == pytest.approx(reference_focal(pred.numpy(), gt.numpy(), alpha, beta), rel=1e-10)
+
+
+def test_no_positive_is_finite_negative_part():
+    pred = torch.full((1, 3, 4, 4), 0.3, requires_grad=True)
+    gt = torch.zeros(1, 3, 4, 4)
+    loss = focal_loss(pred, gt)
+    assert torch.isfinite(loss) and loss.item() == pytest.approx(-48 * 0.09 * math.log(0.7), rel=1e-5)
+    loss.backward()
+    assert torch.isfinite(pred.grad).all()
+
+
+def test_extreme_probabilities_are_finite():
+    pred = torch.tensor([[[[0.0, 1.0]]]], requires_grad=True)
+    gt = torch.tensor([[[[1.0, 0.0]]]])
+    loss = focal_loss(pred, gt)
+    loss.backward()
+    assert torch.isfinite(loss) and torch.isfinite(pred.grad).all()
+
+
+def test_shape_mismatch_raises():
+    with pytest.raises(ValueError, match=r"\(1, 3, 4, 4\)"):
+        focal_loss(torch.rand(1, 3, 4, 4), torch.rand(1, 2, 4, 4))
