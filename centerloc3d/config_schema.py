@@ -130,11 +130,12 @@ def _convert(tp, value, path, key, meta):
         if not isinstance(value, dict):
             raise ConfigError(path, key, f"must be a mapping, got {value!r}")
         choices = meta.get("choices")
+        item = args[1] if len(args) == 2 else typing.Any
         out = {}
         for k, v in value.items():
             if choices and k not in choices:
                 raise ConfigError(path, _join(key, k), f"unknown key (expected one of {', '.join(choices)})")
-            out[k] = _number(float, v, path, _join(key, k), meta)
+            out[k] = v if item is typing.Any else _convert(item, v, path, _join(key, k), meta)
         return out
     if tp in (int, float):
         return _number(tp, value, path, key, meta)

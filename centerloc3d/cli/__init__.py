@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import argparse
+import pickle
 import sys
 
-from . import calib
+from . import brno, calib, train
 
-GROUPS = {"calib": calib}
+GROUPS = {"calib": calib, "brno": brno, "train": train}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -21,7 +22,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:  # data and config errors: one line, no traceback
+    except (ValueError, FileNotFoundError, pickle.UnpicklingError) as exc:  # data and config errors: one line, no traceback
         print(f"centerloc3d: error: {exc}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,141 @@
+"""The training config (``configs/*.yaml``): one validated schema, errors name the file and the key.
+
+Paths inside a config are relative to the repository root (the working
+folder) unless absolute. The ``model`` and ``loss`` sections are passed to
+``CenterLoc3D.from_config`` and ``CenterLoc3DLoss.from_config``, which check
+their own keys.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..config_schema import ConfigError, build, load_yaml, spec
+from ..data.augment import AugmentConfig
+
+
+@dataclass(frozen=True)
+class SourceSection:
+    """One dataset root (or official flat list) with its sampling weight."""
+
+    root: str
+    split: str | None = None
+    flat_list: str | None = None
+    weight: float = field(default=1.0, metadata=spec(gt=0))
+
+
+@dataclass(frozen=True)
+class DataSection:
+    train: tuple[SourceSection, ...]
+    val: tuple[SourceSection, ...] = ()
+    val_fraction: float = field(default=0.1, metadata=spec(gt=0, lt=1, doc="held out of train when val is empty (9:1)"))
+    input_size: tuple[int, ...] = field(default=(512, 512), metadata=spec(gt=0, length=2))
+    resize: str = field(default="letterbox", metadata=spec(choices=("letterbox", "resize")))
+    max_objects: int = field(default=128, metadata=spec(ge=1))
+    centroid: str = field(default="projected_center", metadata=spec(choices=("projected_center", "label")))
+    workers: int = field(default=2, metadata=spec(ge=0, le=64))
+
+    def check(self):
+        if not self.train:
+            raise ValueError("data.train: at least one source is needed")
+        if any(v % 32 for v in self.input_size):
+            raise ValueError(f"data.input_size {list(self.input_size)} must be multiples of 32")
+
+
+@dataclass(frozen=True)
+class AugmentSection:
+    enabled: bool = True
+    color_jitter: float = field(default=0.3, metadata=spec(ge=0, le=1))
+    hue: float = field(default=5.0, metadata=spec(ge=0, le=90))
+    flip: float = field(default=0.5, metadata=spec(ge=0, le=1))
+    perspective: float = field(default=0.3, metadata=spec(ge=0, le=1))
+    perspective_strength: float = field(default=0.04, metadata=spec(ge=0, le=0.3))
+
+    def to_augment(self) -> AugmentConfig | None:
+        if not self.enabled:
+            return None
+        return AugmentConfig(self.color_jitter, self.hue, self.flip, self.perspective, self.perspective_strength)
+
+
+@dataclass(frozen=True)
+class ScheduleSection:
+    """The paper: Adam lr 1e-3, plateau x0.1 after 3 flat epochs, backbone frozen 60 epochs at batch 16,
+    then unfrozen at batch 8 up to 100 epochs, early stop after 7 flat validation epochs."""
+
+    epochs: int = field(default=100, metadata=spec(ge=1))
+    frozen_epochs: int = field(default=60, metadata=spec(ge=0))
+    batch_size_frozen: int = field(default=16, metadata=spec(ge=1))
+    batch_size: int = field(default=8, metadata=spec(ge=1))
+    lr: float = field(default=1e-3, metadata=spec(gt=0))
+    weight_decay: float = field(default=0.0, metadata=spec(ge=0))
+    plateau_patience: int = field(default=3, metadata=spec(ge=0))
+    plateau_factor: float = field(default=0.1, metadata=spec(gt=0, lt=1))
+    early_stop_patience: int = field(default=7, metadata=spec(ge=1))
+    steps_per_epoch: int | None = field(default=None, metadata=spec(ge=1, doc="cap on steps per epoch (fast configs)"))
+    grad_clip: float | None = field(default=None, metadata=spec(gt=0))
+    max_nonfinite_steps: int = field(default=10, metadata=spec(ge=1, doc="stop after this many non-finite losses in a row"))
+    amp: bool = field(default=True, metadata=spec(doc="automatic mixed precision when CUDA is present"))
+    channels_last: bool = True
+
+
+@dataclass(frozen=True)
+class EvalSection:
+    K: int = field(default=100, metadata=spec(ge=1))
+    score_threshold: float = field(default=0.1, metadata=spec(ge=0, le=1))
+    region: tuple[float, ...] | None = field(default=None, metadata=spec(gt=0, length=2, doc="(D_ry, D_rx) m; default: the scenes'"))
+
+
+@dataclass(frozen=True)
+class LogSection:
+    tensorboard: bool = True
+    images: int = field(default=2, metadata=spec(ge=0, doc="validation images drawn to TensorBoard per epoch"))
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    data: DataSection
+    seed: int = 0
+    model: dict[str, Any] = field(default_factory=dict)
+    loss: dict[str, Any] = field(default_factory=dict)
+    augment: AugmentSection = field(default_factory=AugmentSection)
+    schedule: ScheduleSection = field(default_factory=ScheduleSection)
+    eval: EvalSection = field(default_factory=EvalSection)
+    log: LogSection = field(default_factory=LogSection)
+    source: str = field(default="", compare=False)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("source", None)
+        return d
+
+
+def load_train_config(path, overrides: dict | None = None) -> TrainConfig:
+    """Read and validate a training config; ``model`` and ``loss`` are checked by building them."""
+    path = Path(path)
+    data = load_yaml(path)
+    if overrides:
+        data = _merge(data, overrides)
+    data["source"] = str(path)
+    cfg = build(TrainConfig, data, path)
+    from ..losses import CenterLoc3DLoss
+    from ..model import CenterLoc3D
+
+    unknown = sorted(set(cfg.model) - set(CenterLoc3D.CONFIG_KEYS))
+    if unknown:
+        raise ConfigError(path, f"model.{unknown[0]}", f"unknown key (known keys: {', '.join(CenterLoc3D.CONFIG_KEYS)})")
+    pretrained = cfg.model.get("pretrained")
+    if pretrained is not None and not Path(pretrained).exists():
+        raise ConfigError(path, "model.pretrained", f"file {pretrained} not found")
+    try:
+        CenterLoc3DLoss.from_config(cfg.loss)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(path, "loss", str(exc)) from None
+    return cfg
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _merge(out.get(k, {}), v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out

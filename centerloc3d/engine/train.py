@@ -1,0 +1,314 @@
+"""Training: the paper's schedule, exact resume, TensorBoard, mixed precision and DDP on CUDA.
+
+Determinism: the model is initialised from ``seed``; the order of the
+samples of epoch ``e`` comes from a generator seeded with ``(seed, e)`` and
+the augmentation of sample ``i`` from ``(seed, e, i)``. A checkpoint is
+written after every epoch (``last.pt``, and ``best.pt`` on a new best
+validation loss); ``resume`` reloads the model, optimiser, scheduler, scaler,
+counters and random states and replays exactly what an uninterrupted run
+does from the next epoch on.
+
+Multi-GPU / multi-node: launch with PyTorch's ``torchrun`` (it sets
+``WORLD_SIZE``, ``RANK``, ``LOCAL_RANK``); each process takes every
+``WORLD_SIZE``-th sample of the epoch's order, only rank 0 writes.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Subset
+from tqdm import tqdm
+
+from ..data.dataset import Source, SVLD3DDataset, collate
+from ..losses import CenterLoc3DLoss
+from ..model import CenterLoc3D, freeze_backbone
+from .checkpoint import load_checkpoint, model_state, rng_state, save_checkpoint, set_rng_state
+from .config import TrainConfig
+
+log = logging.getLogger(__name__)
+
+
+class TrainingDiverged(RuntimeError):
+    """Too many non-finite losses in a row."""
+
+
+@dataclass
+class TrainResult:
+    epochs_run: int
+    best_val_loss: float
+    stopped_early: bool
+    out_dir: Path
+
+
+def _sources(sections) -> list[Source]:
+    return [Source(root=s.root, split=s.split, flat_list=s.flat_list, weight=s.weight) for s in sections]
+
+
+def build_datasets(cfg: TrainConfig):
+    """``(train, val)`` datasets: ``val`` sources, or a fixed-seed 9:1 split of the training sources."""
+    d = cfg.data
+    common = dict(input_size=d.input_size, resize=d.resize, max_objects=d.max_objects, centroid=d.centroid, seed=cfg.seed)
+    train = SVLD3DDataset(_sources(d.train), augment=cfg.augment.to_augment(), **common)
+    if d.val:
+        return train, SVLD3DDataset(_sources(d.val), augment=None, **common)
+    plain = SVLD3DDataset(_sources(d.train), augment=None, **common)
+    order = np.random.default_rng(cfg.seed).permutation(len(train))
+    n_val = max(1, int(round(d.val_fraction * len(train))))
+    if len(train) - n_val < 1:
+        raise ValueError(f"{len(train)} training images are too few to hold {n_val} out for validation")
+    return Subset(train, sorted(order[n_val:].tolist())), Subset(plain, sorted(order[:n_val].tolist()))
+
+
+def _base(ds):
+    return ds.dataset if isinstance(ds, Subset) else ds
+
+
+def epoch_order(ds, epoch: int, seed: int) -> list[int]:
+    """Indices of ``ds`` for one epoch: weighted by source when weights differ, else a permutation."""
+    base = _base(ds)
+    idx = np.asarray(ds.indices) if isinstance(ds, Subset) else np.arange(len(ds))
+    g = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, epoch]).generate_state(1)[0]))
+    weights = np.array([base.sources[base.entries[i].source].weight for i in idx], dtype=np.float64)
+    if np.allclose(weights, weights[0]):
+        return torch.randperm(len(idx), generator=g).tolist()
+    counts = {s: np.sum([base.entries[i].source == s for i in idx]) for s in set(base.entries[i].source for i in idx)}
+    w = torch.tensor([weights[j] / counts[base.entries[i].source] for j, i in enumerate(idx)])
+    return torch.multinomial(w, len(idx), replacement=True, generator=g).tolist()
+
+
+class _Ordered(torch.utils.data.Sampler):
+    def __init__(self, order):
+        self.order = order
+
+    def __iter__(self):
+        return iter(self.order)
+
+    def __len__(self):
+        return len(self.order)
+
+
+def _distributed() -> tuple[int, int]:
+    return int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1))
+
+
+def _to(targets: dict, device) -> dict:
+    return {k: v.to(device, non_blocking=True) for k, v in targets.items()}
+
+
+class Trainer:
+    """Runs a :class:`TrainConfig` into ``out_dir``."""
+
+    def __init__(self, cfg: TrainConfig, out_dir, init_from=None, progress: bool = True):
+        self.cfg, self.out = cfg, Path(out_dir)
+        self.rank, self.world = _distributed()
+        self.device = torch.device(f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}" if torch.cuda.is_available() else "cpu")
+        if self.world > 1 and not torch.distributed.is_initialized():
+            torch.distributed.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
+        self.progress = progress and self.rank == 0
+        torch.manual_seed(cfg.seed)
+        np.random.seed(cfg.seed % 2**32)
+        self.train_ds, self.val_ds = build_datasets(cfg)
+        self.model = CenterLoc3D.from_config(cfg.model).to(self.device)
+        if init_from:
+            self.load_weights(init_from)
+        self.memory_format = torch.channels_last if cfg.schedule.channels_last else torch.contiguous_format
+        self.model = self.model.to(memory_format=self.memory_format)
+        self.net = self.model
+        if self.world > 1:
+            self.net = torch.nn.parallel.DistributedDataParallel(self.model, find_unused_parameters=True)
+        self.criterion = CenterLoc3DLoss.from_config(cfg.loss)
+        s = cfg.schedule
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
+        self.scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(self.optimizer, mode="min", factor=s.plateau_factor,
+                                                                    patience=s.plateau_patience)
+        self.amp = s.amp and self.device.type == "cuda"
+        self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp)
+        self.epoch, self.step, self.best, self.bad_epochs, self.nonfinite = 0, 0, math.inf, 0, 0
+        self.writer = None
+
+    # ------------------------------------------------------------------ state
+    def load_weights(self, path) -> None:
+        """Initialise the model from a checkpoint (``--init-from``: fine-tuning)."""
+        state = load_checkpoint(path)
+        weights = state.get("model", state)
+        try:
+            self.model.load_state_dict(weights)
+        except RuntimeError as exc:
+            raise ValueError(f"{path}: weights do not fit this model ({str(exc).splitlines()[0]})") from None
+
+    def state(self) -> dict:
+        return {"model": model_state(self.net), "optimizer": self.optimizer.state_dict(),
+                "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(),
+                "epoch": self.epoch, "step": self.step, "best": self.best, "bad_epochs": self.bad_epochs,
+                "rng": rng_state(), "config": self.cfg.to_dict()}
+
+    def resume(self) -> None:
+        """Continue from ``out_dir/last.pt``."""
+        state = load_checkpoint(self.out / "last.pt")
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.scheduler.load_state_dict(state["scheduler"])
+        self.scaler.load_state_dict(state["scaler"])
+        self.epoch, self.step = state["epoch"] + 1, state["step"]
+        self.best, self.bad_epochs = state["best"], state["bad_epochs"]
+        set_rng_state(state["rng"])
+
+    # ------------------------------------------------------------------ loop
+    def _loader(self, ds, order, batch_size: int) -> DataLoader:
+        order = order[self.rank::self.world]
+        g = torch.Generator().manual_seed(self.cfg.seed)
+        return DataLoader(ds, batch_size=batch_size, sampler=_Ordered(order), collate_fn=collate,
+                          num_workers=self.cfg.data.workers, generator=g, drop_last=len(order) >= batch_size,
+                          persistent_workers=False, pin_memory=self.device.type == "cuda")
+
+    def _log(self, record: dict) -> None:
+        if self.rank != 0:
+            return
+        with open(self.out / "train_log.jsonl", "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(record) + "\n")
+
+    def _losses(self, images, targets):
+        images = images.to(self.device, non_blocking=True).to(memory_format=self.memory_format)
+        targets = _to(targets, self.device)
+        with torch.autocast(device_type=self.device.type, dtype=torch.float16, enabled=self.amp):
+            outputs = self.net(images)
+        outputs = {k: v.float() for k, v in outputs.items()}
+        targets["P"] = targets["P"].to(torch.float32)
+        targets["input_size"] = torch.tensor(self.cfg.data.input_size, dtype=torch.float32, device=self.device)
+        return self.criterion(outputs, targets)
+
+    def train_epoch(self) -> float:
+        s = self.cfg.schedule
+        frozen = self.epoch < s.frozen_epochs
+        freeze_backbone(self.model, frozen)
+        batch = s.batch_size_frozen if frozen else s.batch_size
+        _base(self.train_ds).set_epoch(self.epoch)
+        order = epoch_order(self.train_ds, self.epoch, self.cfg.seed)
+        if s.steps_per_epoch:
+            order = order[: s.steps_per_epoch * batch * self.world]
+        loader = self._loader(self.train_ds, order, batch)
+        total, count = 0.0, 0
+        bar = tqdm(loader, desc=f"epoch {self.epoch + 1}/{s.epochs}{' (backbone frozen)' if frozen else ''}",
+                   disable=not self.progress, dynamic_ncols=True, leave=False)
+        for images, targets, _ in bar:
+            loss, parts = self._losses(images, targets)
+            if not torch.isfinite(loss):
+                self.nonfinite += 1
+                self._log({"epoch": self.epoch, "step": self.step, "nonfinite": True})
+                log.warning("non-finite loss at epoch %d step %d: step skipped", self.epoch, self.step)
+                if self.nonfinite >= s.max_nonfinite_steps:
+                    raise TrainingDiverged(f"{self.nonfinite} non-finite losses in a row (epoch {self.epoch + 1}, step {self.step}); "
+                                           f"lower schedule.lr or set schedule.grad_clip")
+                self.optimizer.zero_grad(set_to_none=True)
+                continue
+            self.nonfinite = 0
+            self.optimizer.zero_grad(set_to_none=True)
+            self.scaler.scale(loss).backward()
+            if s.grad_clip:
+                self.scaler.unscale_(self.optimizer)
+                torch.nn.utils.clip_grad_norm_(self.model.parameters(), s.grad_clip)
+            self.scaler.step(self.optimizer)
+            self.scaler.update()
+            value = float(loss.detach())
+            total, count = total + value, count + 1
+            record = {"epoch": self.epoch, "step": self.step, "loss": value, **{k: float(v) for k, v in parts.items()},
+                      "lr": self.optimizer.param_groups[0]["lr"]}
+            self._log(record)
+            if self.writer is not None:
+                for k, v in record.items():
+                    if k not in ("epoch", "step"):
+                        self.writer.add_scalar(f"train/{k}", v, self.step)
+            self.step += 1
+            bar.set_postfix(loss=f"{value:.3f}", lr=f"{record['lr']:.1e}")
+        return total / max(count, 1)
+
+    @torch.no_grad()
+    def validate(self) -> float:
+        self.net.eval()
+        loader = self._loader(self.val_ds, list(range(len(self.val_ds))), self.cfg.schedule.batch_size)
+        total, n = 0.0, 0
+        for images, targets, _ in loader:
+            loss, _ = self._losses(images, targets)
+            total, n = total + float(loss) * len(images), n + len(images)
+        self.net.train()
+        return total / max(n, 1)
+
+    def run(self) -> TrainResult:
+        s = self.cfg.schedule
+        if self.rank == 0:
+            self.out.mkdir(parents=True, exist_ok=True)
+            (self.out / "config.json").write_text(json.dumps(self.cfg.to_dict(), indent=2))
+            if self.cfg.log.tensorboard:
+                from torch.utils.tensorboard import SummaryWriter
+
+                self.writer = SummaryWriter(str(self.out / "tensorboard"))
+        stopped = False
+        self.net.train()
+        start_epoch = self.epoch
+        while self.epoch < s.epochs:
+            t0 = time.perf_counter()
+            train_loss = self.train_epoch()
+            val_loss = self.validate()
+            self.scheduler.step(val_loss)
+            improved = val_loss < self.best - 1e-9
+            self.best = min(self.best, val_loss)
+            self.bad_epochs = 0 if improved else self.bad_epochs + 1
+            lr = self.optimizer.param_groups[0]["lr"]
+            self._log({"epoch": self.epoch, "train_loss": train_loss, "val_loss": val_loss, "lr": lr,
+                       "seconds": time.perf_counter() - t0})
+            if self.rank == 0:
+                if self.writer is not None:
+                    self.writer.add_scalar("val/loss", val_loss, self.epoch)
+                    self.writer.add_scalar("train/epoch_loss", train_loss, self.epoch)
+                    self.writer.add_scalar("lr", lr, self.epoch)
+                    self._draw_validation_images()
+                state = self.state()
+                save_checkpoint(self.out / "last.pt", state)
+                if improved:
+                    save_checkpoint(self.out / "best.pt", state)
+                if self.progress:
+                    tqdm.write(f"epoch {self.epoch + 1}/{s.epochs}: train {train_loss:.4f}  val {val_loss:.4f}  "
+                               f"lr {lr:.1e}{'  (best)' if improved else ''}")
+            self.epoch += 1
+            if self.bad_epochs >= s.early_stop_patience:
+                stopped = True
+                if self.progress:
+                    tqdm.write(f"early stop: no validation improvement for {self.bad_epochs} epochs")
+                break
+        if self.writer is not None:
+            self.writer.close()
+        return TrainResult(self.epoch - start_epoch, self.best, stopped, self.out)
+
+    def _draw_validation_images(self) -> None:
+        n = min(self.cfg.log.images, len(self.val_ds))
+        if n == 0:
+            return
+        from ..decode import decode
+        from .visualize import draw_prediction_vs_truth
+
+        self.net.eval()
+        with torch.no_grad():
+            images, targets, _ = collate([self.val_ds[i] for i in range(n)])
+            out = self.net(images.to(self.device).to(memory_format=self.memory_format))
+            dets = decode({k: v.float() for k, v in out.items()}, targets["P"], torch.eye(3).expand(n, 3, 3),
+                          K=self.cfg.eval.K, score_threshold=self.cfg.eval.score_threshold)
+        self.net.train()
+        for i in range(n):
+            picture = draw_prediction_vs_truth(images[i], targets, i, dets[i], self.cfg.data.input_size)
+            self.writer.add_image(f"val/{i}", picture, self.epoch, dataformats="HWC")
+
+
+def train(cfg: TrainConfig, out_dir, resume: bool = False, init_from=None, progress: bool = True) -> TrainResult:
+    """Train ``cfg`` into ``out_dir`` (``resume``: continue from its ``last.pt``)."""
+    trainer = Trainer(cfg, out_dir, init_from=init_from, progress=progress)
+    if resume:
+        trainer.resume()
+    return trainer.run()
