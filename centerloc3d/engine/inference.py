@@ -1,0 +1,90 @@
+"""Inference shared by evaluation and prediction: a model from a checkpoint, images in, detections out.
+
+The network sees each image letterboxed (or resized, as in training) to
+its input size; its detections come back in the ORIGINAL image's pixels and
+in world coordinates of that image's camera (``P`` of the original image).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..data.dataset import normalize_image
+from ..data.sample import Sample
+from ..data.transforms import to_input_size
+from ..decode import Detections, decode
+from ..model import CenterLoc3D
+from .checkpoint import load_checkpoint
+
+
+def load_model(checkpoint, device: str | torch.device = "cpu") -> tuple[CenterLoc3D, dict]:
+    """``(model in eval mode, training config dict)`` of a checkpoint written by ``centerloc3d train``."""
+    state = load_checkpoint(checkpoint)
+    if "model" not in state or "config" not in state:
+        raise ValueError(f"{checkpoint}: not a centerloc3d training checkpoint (no 'model' / 'config')")
+    cfg = state["config"]
+    model_cfg = {k: v for k, v in cfg.get("model", {}).items() if k != "pretrained"}
+    model = CenterLoc3D.from_config(model_cfg)
+    model.load_state_dict(state["model"])
+    return model.to(device).eval(), cfg
+
+
+@dataclass
+class Predictor:
+    """Runs a model on images of known cameras.
+
+    Args:
+        model: a :class:`CenterLoc3D` in eval mode.
+        input_size: ``(W, H)`` of the network input.
+        resize: ``'letterbox'`` or ``'resize'`` (as in training).
+        K, score_threshold: decoding settings.
+        channels_last: run in channels-last memory format (faster on CPU).
+    """
+
+    model: CenterLoc3D
+    input_size: tuple[int, int]
+    resize: str = "letterbox"
+    K: int = 100
+    score_threshold: float = 0.1
+    channels_last: bool = True
+
+    @classmethod
+    def from_checkpoint(cls, checkpoint, device="cpu", **overrides) -> "Predictor":
+        model, cfg = load_model(checkpoint, device)
+        data, ev = cfg.get("data", {}), cfg.get("eval", {})
+        kw = dict(input_size=tuple(data.get("input_size", (512, 512))), resize=data.get("resize", "letterbox"),
+                  K=ev.get("K", 100), score_threshold=ev.get("score_threshold", 0.1))
+        kw.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(model, **kw)
+
+    def __post_init__(self):
+        if self.channels_last:
+            self.model = self.model.to(memory_format=torch.channels_last)
+        self.last_seconds = 0.0
+
+    @property
+    def device(self):
+        return next(self.model.parameters()).device
+
+    @torch.no_grad()
+    def __call__(self, images: list[np.ndarray], P: list[np.ndarray]) -> list[Detections]:
+        """Detections of uint8 RGB ``images`` whose cameras are ``P`` (each ``(3, 4)``, original pixels)."""
+        samples = [to_input_size(_bare_sample(im, p), self.input_size, self.resize) for im, p in zip(images, P)]
+        x = torch.stack([normalize_image(s.image) for s in samples]).to(self.device)
+        if self.channels_last:
+            x = x.to(memory_format=torch.channels_last)
+        t0 = time.perf_counter()
+        out = self.model(x)
+        dets = decode({k: v.float() for k, v in out.items()}, torch.from_numpy(np.stack([s.P for s in samples])),
+                      torch.from_numpy(np.stack([s.A for s in samples])), K=self.K, score_threshold=self.score_threshold)
+        self.last_seconds = time.perf_counter() - t0
+        return dets
+
+
+def _bare_sample(image: np.ndarray, P: np.ndarray) -> Sample:
+    z = np.zeros
+    return Sample(image=image, P=np.asarray(P, dtype=np.float64), A=np.eye(3), cls=z(0, dtype=np.int64),
+                  vertex2d=z((0, 8, 2)), centroid2d=z((0, 2)), dims=z((0, 3)), perspective=z(0), vertex3d=None, center3d=None)
