@@ -5,9 +5,9 @@ import argparse
 import pickle
 import sys
 
-from . import brno, calib, train
+from . import brno, calib, evaluate, predict, train
 
-GROUPS = {"calib": calib, "brno": brno, "train": train}
+GROUPS = {"calib": calib, "brno": brno, "train": train, "eval": evaluate, "predict": predict}
 
 
 def build_parser() -> argparse.ArgumentParser:

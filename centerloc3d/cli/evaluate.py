@@ -1,0 +1,33 @@
+"""``centerloc3d eval``: the paper's metrics for a checkpoint on a dataset split."""
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("eval", help="evaluate a checkpoint: AP3D, AP2D, P_loc/E_loc, P_dim/E_dim, FPS, plots")
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--data", required=True, help="SVLD-3D dataset root")
+    p.add_argument("--split", default="test", help="ImageSets/Main split (default test; 'all' for every annotation)")
+    p.add_argument("--flat-list", default=None, help="evaluate an official DATA2021_*.txt list instead of a split")
+    p.add_argument("--out", default=None, help="report folder (default: next to the checkpoint, eval_<split>)")
+    p.add_argument("--region", nargs=2, type=float, metavar=("ALONG", "ACROSS"), help="D_r in metres for every scene")
+    p.add_argument("--official-matching", action="store_true",
+                   help="P_loc/P_dim with the official many-to-many counting instead of one-to-one matches")
+    p.add_argument("--K", type=int, default=None)
+    p.add_argument("--score-threshold", type=float, default=None)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from ..engine.evaluate import evaluate_checkpoint, headline
+
+    split = None if args.split == "all" else args.split
+    out = Path(args.out) if args.out else Path(args.checkpoint).parent / f"eval_{args.split}"
+    result = evaluate_checkpoint(args.checkpoint, args.data, split, out, region=args.region,
+                                 one_to_one=not args.official_matching, K=args.K, score_threshold=args.score_threshold,
+                                 flat_list=args.flat_list, progress=not args.quiet)
+    print(headline(result))
+    print(f"report: {out / 'report.md'}")
+    return 0

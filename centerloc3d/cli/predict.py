@@ -1,0 +1,33 @@
+"""``centerloc3d predict``: run a checkpoint over an image, a folder of images or a video."""
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("predict", help="detect vehicles in an image, a folder of images or a video (SVLD-3D XML, "
+                                       "annotated frames or video, BEV plot, JSON lines)")
+    p.add_argument("input", metavar="INPUT", help="an image (.jpg/.jpeg/.png/.bmp), a folder of images or a video")
+    p.add_argument("--checkpoint", required=True, help="checkpoint written by 'centerloc3d train' (best.pt / last.pt)")
+    cam = p.add_mutually_exclusive_group(required=True)
+    cam.add_argument("--calib", help="camera: official calibration XML or BrnoCompSpeed system JSON")
+    cam.add_argument("--scene", help="camera: the camera of a scene YAML (the frames must have its image size)")
+    p.add_argument("--out", required=True, help="output folder (an SVLD-3D root LabelImg-3D opens)")
+    p.add_argument("--score-threshold", type=float, default=None, help="drop detections below this score "
+                                                                       "(default: the checkpoint's eval setting)")
+    p.add_argument("--K", type=int, default=None, help="at most K detections per frame (default: the checkpoint's)")
+    p.add_argument("--stride", type=int, default=1, help="every N-th frame (or image of a folder)")
+    p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
+    p.add_argument("--batch", type=int, default=1, help="frames per network call")
+    p.add_argument("--no-video", action="store_true", help="for a video: write vis/{frame}.jpg instead of annotated.mp4")
+    p.add_argument("--device", default=None, help="torch device (default: cuda when present, else cpu)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..engine.predict import predict
+
+    result = predict(args.checkpoint, args.input, args.out, calib=args.calib, scene=args.scene, batch=args.batch,
+                     stride=args.stride, max_frames=args.max_frames, video_out=not args.no_video,
+                     progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device)
+    print(result.summary())
+    return 0

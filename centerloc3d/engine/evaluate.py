@@ -1,0 +1,116 @@
+"""Evaluation of a checkpoint on an SVLD-3D split with the paper's metrics.
+
+Truth boxes come from each label's ``vertex3d`` (or, for labels without 3D,
+from its base point and dimensions). Detections are made on the ORIGINAL
+images (letterboxed inside the predictor) and compared in world
+coordinates. The region ``D_r`` of a scene (for P_loc) comes from
+``--region``, else from the scene file recorded in a synthetic dataset's
+manifest, else the paper's highway value (120, 25) m with a warning.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ..data.dataset import Source, SVLD3DDataset
+from ..geometry import box_2d, box_from_base_point, boxes_from_vertices
+from ..io.files import write_text_atomic
+from ..metrics import evaluate, write_report
+from .inference import Predictor
+
+log = logging.getLogger(__name__)
+DEFAULT_REGION = (120.0, 25.0)
+
+
+def scene_regions(root, scenes, region=None) -> dict:
+    """``{scene: (D_ry, D_rx)}``: ``region`` for all, else from the dataset manifest's scene files, else the default."""
+    if region is not None:
+        return {s: tuple(region) for s in scenes}
+    found = {}
+    manifest = Path(root) / "manifest.json"
+    if manifest.exists():
+        from ..scene import load_scene
+
+        for entry in json.loads(manifest.read_text()).get("datasets", []):
+            try:
+                sc = load_scene(entry["scene_file"])
+                found[entry["scene"]] = (sc.region.along, sc.region.across)
+            except (OSError, ValueError, KeyError):
+                continue
+    out = {}
+    for s in scenes:
+        if s not in found:
+            log.warning("no region known for scene %s: using %s m (pass --region ALONG ACROSS)", s, DEFAULT_REGION)
+        out[s] = found.get(s, DEFAULT_REGION)
+    return out
+
+
+def truth_of(sample) -> dict:
+    """Truth boxes of a sample at its original size."""
+    if sample.vertex3d is not None:
+        v3 = sample.vertex3d
+    elif len(sample):
+        v3 = box_from_base_point(sample.P, sample.base_point, sample.dims, sample.perspective)
+    else:
+        v3 = np.zeros((0, 8, 3))
+    return {"boxes3d": boxes_from_vertices(v3).reshape(-1, 7), "boxes2d": box_2d(sample.vertex2d).reshape(-1, 4),
+            "cls": sample.cls.astype(int)}
+
+
+def detections_of(det) -> dict:
+    return {"boxes3d": det.box3d.reshape(-1, 7), "boxes2d": box_2d(det.vertex2d).reshape(-1, 4),
+            "cls": det.cls.astype(int), "scores": det.score}
+
+
+def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=None, region=None, one_to_one: bool = True,
+                        K: int | None = None, score_threshold: float | None = None, flat_list=None,
+                        progress: bool = True) -> dict:
+    """Run a checkpoint over a split and write ``metrics.json``, ``report.md`` and plots into ``out_dir``."""
+    predictor = Predictor.from_checkpoint(checkpoint, K=K, score_threshold=score_threshold)
+    dataset = SVLD3DDataset([Source(str(root), split=split, flat_list=flat_list)], input_size=predictor.input_size,
+                            resize=predictor.resize, augment=None)
+    detections, truths, scene_of, seconds = [], [], [], []
+    for i in tqdm(range(len(dataset)), desc="evaluating", unit="image", disable=not progress, dynamic_ncols=True):
+        try:
+            sample = dataset.load_sample(i)
+        except (OSError, ValueError) as exc:
+            dataset._report(str(exc))
+            continue
+        det = predictor([sample.image], [sample.P])[0]
+        seconds.append(predictor.last_seconds)
+        detections.append(detections_of(det))
+        truths.append(truth_of(sample))
+        scene_of.append(dataset.entries[i].calib.stem)
+    if not truths:
+        raise ValueError(f"{root}: no image of split {split!r} could be evaluated")
+    regions = scene_regions(root, sorted(set(scene_of)), region)
+    result = evaluate(detections, truths, regions, scene_of, one_to_one=one_to_one)
+    fps = 1.0 / float(np.mean(seconds[1:] if len(seconds) > 1 else seconds))
+    result["settings"].update({"checkpoint": str(checkpoint), "root": str(root), "split": split, "fps": fps,
+                               "regions": {k: list(v) for k, v in regions.items()}, "skipped_files": dataset.skipped})
+    if out_dir is not None:
+        write_report(result, out_dir)
+        _append_fps(Path(out_dir) / "report.md", fps, len(seconds))
+    return result
+
+
+def _append_fps(report: Path, fps: float, images: int) -> None:
+    text = report.read_text(encoding="utf-8")
+    text += f"\nSpeed: {fps:.2f} FPS (network + decoding, per image, batch 1, {images} images, this machine).\n"
+    write_text_atomic(report, text)
+
+
+def headline(result: dict) -> str:
+    """One line with the paper's headline figures (overall, all classes)."""
+    a = result["overall"]["all"]
+    pick = lambda k, m: a.get(k, {}).get(m, float("nan")) if isinstance(a.get(k), dict) else float("nan")
+    return (f"AP3D@0.5 {pick('AP3D@0.5', '11point'):.3f} (11-pt) / {pick('AP3D@0.5', 'all'):.3f} (all-pt), "
+            f"AP3D@0.7 {pick('AP3D@0.7', '11point'):.3f} / {pick('AP3D@0.7', 'all'):.3f}, "
+            f"AP2D@0.7 {pick('AP2D@0.7', 'all'):.3f}, P_loc {a.get('P_loc', float('nan')):.4f}, "
+            f"P_dim {a.get('P_dim', float('nan')):.4f}, E_loc {a.get('E_loc', float('nan')):.3f} m, "
+            f"{result['settings'].get('fps', float('nan')):.1f} FPS")

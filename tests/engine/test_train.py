@@ -1,0 +1,124 @@
+"""Training: config validation, a short run, exact resume after a kill, divergence handling."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from centerloc3d.config_schema import ConfigError
+from centerloc3d.engine.checkpoint import load_checkpoint
+from centerloc3d.engine.config import load_train_config
+from centerloc3d.engine.train import TrainingDiverged, train
+
+EXE = Path(sys.executable).with_name("centerloc3d")
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def step_losses(run: Path) -> dict:
+    """(epoch, step) -> loss of every optimisation step logged (the last value wins for replays)."""
+    out = {}
+    for line in (run / "train_log.jsonl").read_text().splitlines():
+        r = json.loads(line)
+        if "step" in r and "loss" in r:
+            out[(r["epoch"], r["step"])] = r["loss"]
+    return out
+
+
+@pytest.mark.parametrize("name", ["demo", "paper", "finetune"])
+def test_shipped_configs_validate(name):
+    cfg = load_train_config(ROOT / "configs" / f"{name}.yaml")
+    assert cfg.schedule.epochs >= 1
+    if name == "paper":
+        s = cfg.schedule
+        assert (s.lr, s.frozen_epochs, s.batch_size_frozen, s.batch_size, s.epochs, s.early_stop_patience,
+                s.plateau_patience, s.plateau_factor) == (1e-3, 60, 16, 8, 100, 7, 3, 0.1)
+
+
+@pytest.mark.parametrize("patch,key", [
+    ("seed: 3", "seeed"),
+    ("model: {backbone: resnet18}", "model.depth"),
+    ("input_size: [128, 96]", "data.input_size"),
+    ("lr: 0.001", "schedule.lr"),
+])
+def test_bad_configs_name_the_key(make_config, patch, key):
+    path = make_config()
+    text = path.read_text()
+    bad = {"seeed": text.replace("seed: 3", "seeed: 3"),
+           "model.depth": text.replace("{backbone: resnet18}", "{backbone: resnet18, depth: 3}"),
+           "data.input_size": text.replace("[128, 96]", "[100, 96]"),
+           "schedule.lr": text.replace("lr: 0.001", "lr: -1")}[key]
+    path.write_text(bad)
+    with pytest.raises(ConfigError) as info:
+        load_train_config(path)
+    assert f"'{key}'" in str(info.value) or (key == "data.input_size" and "'data'" in str(info.value))
+
+
+def test_two_epochs_write_checkpoints_logs_and_tensorboard(make_config, tmp_path):
+    cfg = load_train_config(make_config(epochs=2, tb="true"))
+    out = tmp_path / "run"
+    result = train(cfg, out, progress=False)
+    assert result.epochs_run == 2
+    for name in ("last.pt", "best.pt", "train_log.jsonl", "config.json"):
+        assert (out / name).exists(), name
+    assert any((out / "tensorboard").iterdir())
+    state = load_checkpoint(out / "last.pt")
+    assert state["epoch"] == 1 and set(state) >= {"model", "optimizer", "scheduler", "rng", "config"}
+    losses = step_losses(out)
+    assert len(losses) == 4 and all(v == v for v in losses.values())  # 2 epochs x 2 steps, finite
+
+
+def test_a_killed_run_resumes_with_the_uninterrupted_losses(make_config, tmp_path):
+    config = make_config(epochs=4, lr=1e-3)
+    ref = tmp_path / "ref"
+    train(load_train_config(config), ref, progress=False)
+    out = tmp_path / "killed"
+    cmd = [str(EXE), "train", "--config", str(config), "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if (out / "last.pt").exists() and load_checkpoint(out / "last.pt")["epoch"] >= 1:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = load_checkpoint(out / "last.pt")["epoch"]
+    assert 1 <= done < 3, "the run should be killed part-way"
+    r = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    a, b = step_losses(ref), step_losses(out)
+    assert set(a) == set(b)
+    after = [k for k in a if k[0] > done]
+    assert after and all(a[k] == b[k] for k in after), [(k, a[k], b[k]) for k in after if a[k] != b[k]][:3]
+
+
+def test_a_second_run_into_the_same_folder_needs_resume(make_config, tmp_path):
+    config = make_config(epochs=1)
+    out = tmp_path / "run"
+    assert subprocess.run([str(EXE), "train", "--config", str(config), "--out", str(out), "--quiet"]).returncode == 0
+    r = subprocess.run([str(EXE), "train", "--config", str(config), "--out", str(out), "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--resume" in r.stderr
+
+
+def test_divergence_stops_with_a_clear_message(make_config, tmp_path):
+    cfg = load_train_config(make_config(epochs=3, lr=1e12))
+    with pytest.raises(TrainingDiverged, match="non-finite losses in a row"):
+        train(cfg, tmp_path / "run", progress=False)
+    log = [json.loads(l) for l in (tmp_path / "run" / "train_log.jsonl").read_text().splitlines()]
+    assert any(r.get("nonfinite") for r in log)
+
+
+def test_init_from_a_checkpoint_starts_from_its_weights(make_config, tmp_path):
+    import torch
+
+    from centerloc3d.engine.train import Trainer
+
+    cfg = load_train_config(make_config(epochs=1))
+    train(cfg, tmp_path / "a", progress=False)
+    t = Trainer(cfg, tmp_path / "b", init_from=tmp_path / "a" / "last.pt", progress=False)
+    saved = load_checkpoint(tmp_path / "a" / "last.pt")["model"]
+    for k, v in t.model.state_dict().items():
+        assert torch.equal(v, saved[k]), k
