@@ -30,4 +30,4 @@ def run(args) -> int:
                      stride=args.stride, max_frames=args.max_frames, video_out=not args.no_video,
                      progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device)
     print(result.summary())
-    return 0
+    return 130 if result.interrupted else 0

@@ -53,6 +53,7 @@ class PredictResult:
     network_seconds: float
     total_seconds: float
     batch_times: list = field(default_factory=list)  # (frames, seconds) of every network call
+    interrupted: bool = False      # stopped by Ctrl-C: the outputs hold the frames done until then
     video_path: Path | None = None
     files: dict = field(default_factory=dict)
 
@@ -65,7 +66,8 @@ class PredictResult:
 
     def summary(self) -> str:
         video = f", {self.video_path.name}" if self.video_path else ""
-        return (f"predicted {self.frames} frame{'s' * (self.frames != 1)} ({self.kind}), {self.detections} detections; "
+        stop = " (interrupted)" if self.interrupted else ""
+        return (f"predicted{stop} {self.frames} frame{'s' * (self.frames != 1)} ({self.kind}), {self.detections} detections; "
                 f"network {self.network_fps:.1f} FPS, overall {self.frames / max(self.total_seconds, 1e-9):.1f} FPS "
                 f"-> {self.out_dir}{video}")
 
@@ -367,8 +369,6 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
     def flush(pending, jsonl):
         if not pending:
             return
-        if state["predictor"] is None:
-            state["predictor"] = load_predictor()
         predictor = state["predictor"]
         dets = predictor([f.image for f, _, _ in pending], [cam.P for _, cam, _ in pending])
         state["net"] += predictor.last_seconds
@@ -410,7 +410,9 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
     first = next(frames)
     cameras.get(first.image.shape[1::-1], first.name)
     frames = itertools.chain([first], frames)
+    state["predictor"] = load_predictor()  # a bad checkpoint fails here, before anything is written
     written_calibs: set[str] = set()
+    interrupted = False
     pending: list = []
     bar = tqdm(total=source.total, unit="frame", desc="predict", dynamic_ncols=True,
                disable=not progress or source.kind == "image")
@@ -418,17 +420,21 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
         with ExitStack() as stack:
             jsonl_tmp = stack.enter_context(_atomic_after_mkdir(out / "detections.jsonl"))
             jsonl = stack.enter_context(open(jsonl_tmp, "w", encoding="utf-8", newline="\n"))
-            for frame in frames:
-                h, w = frame.image.shape[:2]
-                cam, calib_name = cameras.get((w, h), frame.name)
-                if calib_name not in written_calibs:
-                    write_calibration(cam, out / "Calib" / f"{calib_name}.xml")
-                    camera_feet.append(cam.center)
-                    written_calibs.add(calib_name)
-                pending.append((frame, cam, calib_name))
-                if len(pending) >= batch:
-                    flush(pending, jsonl)
-            flush(pending, jsonl)
+            try:
+                for frame in frames:
+                    h, w = frame.image.shape[:2]
+                    cam, calib_name = cameras.get((w, h), frame.name)
+                    if calib_name not in written_calibs:
+                        write_calibration(cam, out / "Calib" / f"{calib_name}.xml")
+                        camera_feet.append(cam.center)
+                        written_calibs.add(calib_name)
+                    pending.append((frame, cam, calib_name))
+                    if len(pending) >= batch:
+                        flush(pending, jsonl)
+                flush(pending, jsonl)
+            except KeyboardInterrupt:  # Ctrl-C on a long video: keep (and close properly) what is done
+                interrupted = True
+                pending.clear()
     finally:
         bar.close()
     title = f"{state['frames']} frames, {state['detections']} detections ({Path(input_path).name})"
@@ -436,7 +442,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
     video = state["video"].path if state["video"] is not None else None
     return PredictResult(out_dir=out, kind=source.kind, frames=state["frames"], detections=state["detections"],
                          network_seconds=state["net"], total_seconds=time.perf_counter() - t_start,
-                         batch_times=state["times"], video_path=video,
+                         batch_times=state["times"], video_path=video, interrupted=interrupted,
                          files={"jsonl": out / "detections.jsonl", "bev": out / "bev.png"})
 
 

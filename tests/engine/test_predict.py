@@ -1,0 +1,245 @@
+"""``centerloc3d predict``: an image (scene camera), a folder and a short video (calibration file), errors."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+
+from centerloc3d.geometry import CameraModel
+from centerloc3d.io.calib_files import read_camera_file
+from centerloc3d.io.svld3d import read_annotation, read_calibration
+from centerloc3d.scene import load_scene
+
+EXE = Path(sys.executable).with_name("centerloc3d")
+
+# tests/data's small scene, tilted a little more (0.30 rad) so that the horizon (v = cy - f tan(tilt) = -88 px)
+# lies above the image: every pixel then back-projects in front of the camera and decoding keeps exactly K peaks
+# even from an untrained network.
+SCENE = """name: predscene
+camera: {focal: 719.5325, tilt: 0.30, pan: 0.26604, height: 10.11908, image_size: [480, 270]}
+region: {along: 60, across: 25}
+road:
+  carriageways:
+    - {lanes: 2, direction: toward, offset: 0.5}
+    - {lanes: 2, direction: away, offset: 10.0}
+traffic: {vehicles: [4, 8]}
+"""
+
+CONFIG = """seed: 0
+data:
+  train: [{{root: {root}}}]
+  input_size: [128, 96]
+  resize: resize
+  workers: 0
+model: {{backbone: resnet18}}
+schedule: {{epochs: 1, frozen_epochs: 0, batch_size_frozen: 2, batch_size: 2, steps_per_epoch: 1}}
+log: {{tensorboard: false}}
+"""
+
+
+@pytest.fixture(scope="session")
+def trained(tmp_path_factory):
+    """A scene, 4 generated frames and a checkpoint trained one step on them."""
+    from simgen.dataset import generate
+
+    from centerloc3d.engine.config import load_train_config
+    from centerloc3d.engine.train import train
+
+    tmp = tmp_path_factory.mktemp("predict")
+    scene = tmp / "predscene.yaml"
+    scene.write_text(SCENE)
+    root = tmp / "data"
+    generate(scene, 4, root, seed=0, progress=False)
+    cfg = tmp / "cfg.yaml"
+    cfg.write_text(CONFIG.format(root=root))
+    run = tmp / "run"
+    train(load_train_config(cfg), run, progress=False)
+    (run / "last.pt").unlink()  # the same weights as best.pt after one epoch; spare the disk
+    camera = load_scene(scene).camera_model()
+    assert camera.vanishing_point()[1] < 0, "the test relies on the horizon lying above the image"
+    return SimpleNamespace(scene=scene, root=root, ckpt=run / "best.pt", calib=root / "Calib" / "predscene.xml",
+                           images=sorted((root / "JPEGImages").glob("*.jpg")), camera=camera)
+
+
+def cli(*args):
+    return subprocess.run([str(EXE), *map(str, args)], capture_output=True, text=True, timeout=120)
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def check_frame(out: Path, frame: str, records: list[dict], camera: CameraModel, k: int = 5) -> None:
+    """Exactly ``k`` detections; centre = back-projection of the 2D centroid at z = h / 2; the XML agrees."""
+    assert [r["index"] for r in records] == list(range(k))
+    c2d = np.array([r["centroid2d"] for r in records])
+    dims = np.array([r["dims"] for r in records])
+    c3d = np.array([r["center3d"] for r in records])
+    expected = camera.backproject(c2d, dims[:, 2] / 2)
+    np.testing.assert_allclose(c3d, expected, atol=1e-6)
+    np.testing.assert_allclose(np.array([r["box3d"] for r in records]),
+                               np.concatenate([c3d, dims, np.zeros((k, 1))], 1), atol=1e-12)
+    scores = [r["score"] for r in records]
+    assert scores == sorted(scores, reverse=True) and all(0 <= s <= 1 for s in scores)
+    assert all(np.array(r["vertex2d"]).shape == (8, 2) for r in records)
+    ann = read_annotation(out / "Annotations" / f"{frame}.xml")
+    assert ann.filename == f"JPEGImages/{frame}.jpg" and (out / ann.filename).is_file()
+    assert (out / ann.calibfile).is_file() and ann.calibfile.startswith("Calib/")
+    assert ann.size == (480, 270, 3) and len(ann.objects) == k
+    for obj, r in zip(ann.objects, records):
+        assert obj.type == r["type"] and float(obj.extra["score"]) == pytest.approx(r["score"])
+        np.testing.assert_allclose(obj.centroid2d, r["centroid2d"], atol=1e-9)
+        np.testing.assert_allclose(obj.dims, r["dims"], atol=1e-9)
+        np.testing.assert_allclose(obj.vertex3d[:4].mean(0)[:2], r["center3d"][:2], atol=1e-6)
+
+
+def test_image_with_scene_through_the_cli(trained, tmp_path):
+    image = trained.images[1]
+    out = tmp_path / "out"
+    r = cli("predict", "--checkpoint", trained.ckpt, "--scene", trained.scene, image, "--out", out,
+            "--score-threshold", 0, "--K", 5)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("predicted 1 frame (image), 5 detections; network ") and "FPS" in r.stdout
+    frame = image.stem
+    assert (out / "JPEGImages" / f"{frame}.jpg").read_bytes() == image.read_bytes()  # copied as it is
+    assert cv2.imread(str(out / "vis" / f"{frame}.jpg")).shape == (270, 480, 3)
+    assert cv2.imread(str(out / "bev.png")) is not None
+    calib = read_calibration(out / "Calib" / "predscene.xml", (480, 270))
+    np.testing.assert_allclose(calib.P, trained.camera.P, rtol=1e-9, atol=1e-9)
+    records = read_jsonl(out / "detections.jsonl")
+    assert {rec["frame"] for rec in records} == {frame}
+    check_frame(out, frame, records, trained.camera)
+
+
+def test_folder_with_calibration(trained, tmp_path):
+    from centerloc3d.engine.predict import predict
+
+    out = tmp_path / "out"
+    result = predict(trained.ckpt, trained.root / "JPEGImages", out, calib=trained.calib, batch=2, max_frames=3,
+                     progress=False, score_threshold=0.0, K=5)
+    names = [p.stem for p in trained.images[:3]]
+    assert result.kind == "folder" and result.frames == 3 and result.detections == 15 and result.video_path is None
+    assert sorted(p.stem for p in (out / "vis").glob("*.jpg")) == names
+    assert sorted(p.stem for p in (out / "Annotations").glob("*.xml")) == names
+    records = read_jsonl(out / "detections.jsonl")
+    camera = read_camera_file(trained.calib, (480, 270))
+    for name in names:
+        check_frame(out, name, [r for r in records if r["frame"] == name], camera)
+    assert [r["frame"] for r in records] == [n for n in names for _ in range(5)]  # frames in order
+
+
+def make_video(path: Path, images, n: int = 8) -> Path:
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (480, 270))
+    assert writer.isOpened()
+    for i in range(n):
+        writer.write(cv2.imread(str(images[i % len(images)])))
+    writer.release()
+    return path
+
+
+def count_frames(path: Path) -> int:
+    cap = cv2.VideoCapture(str(path))
+    assert cap.isOpened(), path
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    cap.release()
+    return n
+
+
+def test_video_with_calibration(trained, tmp_path):
+    from centerloc3d.engine.predict import predict
+
+    video = make_video(tmp_path / "clip.avi", trained.images)
+    out = tmp_path / "out"
+    result = predict(trained.ckpt, video, out, calib=trained.calib, batch=3, progress=False, score_threshold=0.0, K=5)
+    names = [f"clip_{i:06d}" for i in range(8)]
+    assert result.kind == "video" and result.frames == 8 and result.detections == 40
+    assert result.video_path in (out / "annotated.mp4", out / "annotated.avi") and result.video_path.is_file()
+    assert count_frames(result.video_path) == 8
+    assert not (out / "vis").exists() and not list(out.glob(".annotated*"))
+    assert sorted(p.stem for p in (out / "JPEGImages").glob("*.jpg")) == names
+    assert cv2.imread(str(out / "JPEGImages" / "clip_000003.jpg")).shape == (270, 480, 3)
+    records = read_jsonl(out / "detections.jsonl")
+    camera = read_camera_file(trained.calib, (480, 270))
+    for name in names:
+        check_frame(out, name, [r for r in records if r["frame"] == name], camera)
+    assert "8 frames (video), 40 detections" in result.summary()
+
+
+def test_video_stride_max_frames_without_video(trained, tmp_path):
+    from centerloc3d.engine.predict import predict
+
+    video = make_video(tmp_path / "clip.avi", trained.images)
+    out = tmp_path / "out"
+    result = predict(trained.ckpt, video, out, scene=trained.scene, stride=2, max_frames=3, video_out=False,
+                     progress=False, score_threshold=0.0, K=5)
+    names = ["clip_000000", "clip_000002", "clip_000004"]
+    assert result.frames == 3 and result.video_path is None and not list(out.glob("annotated.*"))
+    assert sorted(p.stem for p in (out / "vis").glob("*.jpg")) == names
+    assert sorted({r["frame"] for r in read_jsonl(out / "detections.jsonl")}) == names
+    assert read_annotation(out / "Annotations" / "clip_000002.xml").calibfile == "Calib/predscene.xml"
+
+
+def test_size_mismatch_is_a_one_line_error(trained, tmp_path):
+    small = tmp_path / "small.jpg"
+    cv2.imwrite(str(small), cv2.resize(cv2.imread(str(trained.images[0])), (240, 135)))
+    out = tmp_path / "out"
+    r = cli("predict", "--checkpoint", trained.ckpt, "--scene", trained.scene, small, "--out", out)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "240x135" in lines[0] and "480x270" in lines[0] and "predscene" in lines[0]
+    assert not out.exists()  # nothing written
+
+
+def test_bad_inputs_are_one_line_errors(trained, tmp_path):
+    garbage = tmp_path / "broken.mp4"
+    garbage.write_bytes(b"not a video at all" * 10)
+    cases = [
+        ((tmp_path / "missing.jpg", "--scene", trained.scene), "missing.jpg"),
+        ((garbage, "--calib", trained.calib), "broken.mp4"),
+        ((trained.images[0], "--calib", tmp_path / "nocalib.xml"), "nocalib.xml"),
+    ]
+    for (inp, flag, cam), word in cases:
+        r = cli("predict", "--checkpoint", trained.ckpt, flag, cam, inp, "--out", tmp_path / "out")
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+        assert lines and word in lines[-1] and lines[-1].startswith("centerloc3d: error:"), r.stderr
+    r = cli("predict", "--checkpoint", tmp_path / "none.pt", "--scene", trained.scene, trained.images[0], "--out", tmp_path / "o")
+    assert r.returncode == 2 and "none.pt" in r.stderr and "Traceback" not in r.stderr
+    bad = tmp_path / "bad.pt"
+    bad.write_text("not a checkpoint")
+    r = cli("predict", "--checkpoint", bad, "--scene", trained.scene, trained.images[0], "--out", tmp_path / "o")
+    assert r.returncode == 2 and "bad.pt" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_interrupt_keeps_the_frames_done(trained, tmp_path, monkeypatch):
+    """Ctrl-C during a long video: the outputs of the frames done are complete and the video is closed."""
+    import centerloc3d.engine.predict as mod
+
+    real = mod.open_input
+
+    def interrupted_input(path, stride, max_frames):
+        src = real(path, stride, max_frames)
+
+        def frames():
+            for i, f in enumerate(src.frames):
+                if i == 3:
+                    raise KeyboardInterrupt
+                yield f
+
+        return mod._Input(src.kind, frames(), src.total, src.fps)
+
+    monkeypatch.setattr(mod, "open_input", interrupted_input)
+    video = make_video(tmp_path / "clip.avi", trained.images)
+    out = tmp_path / "out"
+    result = mod.predict(trained.ckpt, video, out, calib=trained.calib, progress=False, score_threshold=0.0, K=5)
+    assert result.interrupted and result.frames == 3 and "(interrupted)" in result.summary()
+    assert count_frames(result.video_path) == 3 and (out / "bev.png").is_file()
+    assert sorted({r["frame"] for r in read_jsonl(out / "detections.jsonl")}) == [f"clip_{i:06d}" for i in range(3)]
