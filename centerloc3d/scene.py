@@ -135,7 +135,15 @@ class AppearanceSection:
 
 @dataclass(frozen=True)
 class BackgroundSection:
-    """A real background plate (and road mask) to render over, paths relative to the scene file."""
+    """A real background plate (and road mask) to render over, paths relative to the scene file.
+
+    ``plate``: an image of exactly ``camera.image_size`` (e.g. from
+    ``centerloc3d brno plate``); the generator then renders only the vehicles
+    and composites them over it (no terrain, road, markings or props).
+    ``road_mask``: a binary image of the same size, white = road; a vehicle is
+    kept only if its base point and the centre of its bottom face project
+    inside it (also without a plate).
+    """
 
     plate: str | None = None
     road_mask: str | None = None
@@ -160,8 +168,17 @@ class SceneConfig:
             return CameraModel(cam.focal, cam.tilt, cam.pan, cam.height, cam.image_size, cam.principal_point, cam.roll)
         from .io.calib_files import read_camera_file
 
-        path = Path(self.source).parent / cam.calib_file if self.source else Path(cam.calib_file)
-        return read_camera_file(path, cam.image_size)
+        return read_camera_file(self.resolve_path(cam.calib_file), cam.image_size)
+
+    def resolve_path(self, relative: str) -> Path:
+        """A path written in the scene file, relative to that file (absolute paths kept)."""
+        return Path(self.source).parent / relative if self.source else Path(relative)
+
+    def background_paths(self) -> tuple[Path | None, Path | None]:
+        """``(plate, road_mask)`` resolved relative to the scene file (None where not given)."""
+        bg = self.background
+        return (None if bg.plate is None else self.resolve_path(bg.plate),
+                None if bg.road_mask is None else self.resolve_path(bg.road_mask))
 
     def region_bounds(self, camera: CameraModel | None = None) -> tuple[float, float, float, float]:
         """``(x_min, x_max, y_min, y_max)`` of the region of interest (m)."""
@@ -177,9 +194,17 @@ class SceneConfig:
         return cx - self.region.across / 2, cx + self.region.across / 2, start, start + self.region.along
 
     def config_hash(self) -> str:
-        """SHA-256 of the scene's content (not of its file name)."""
+        """SHA-256 of the scene's content (not of its file name), including the bytes of its plate and road mask."""
         data = asdict(self)
         data.pop("source", None)
+        files = {}
+        for key, path in zip(("plate", "road_mask"), self.background_paths()):
+            if path is not None and path.is_file():
+                from .io.plates import file_digest
+
+                files[key] = file_digest(path)
+        if files:
+            data["background_files"] = files
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -195,7 +220,22 @@ def load_scene(path) -> SceneConfig:
     except (ValueError, OSError) as exc:
         raise ConfigError(path, "camera", str(exc)) from None
     _check_region_visible(scene, camera, path)
+    _check_background(scene, camera, path)
     return scene
+
+
+def _check_background(scene: SceneConfig, camera: CameraModel, path) -> None:
+    """The plate and the road mask exist, are readable and have the camera's image size."""
+    from .io.plates import read_plate, read_road_mask
+
+    plate, mask = scene.background_paths()
+    for key, file, read in (("background.plate", plate, read_plate), ("background.road_mask", mask, read_road_mask)):
+        if file is None:
+            continue
+        try:
+            read(file, camera.image_size)
+        except (ValueError, OSError) as exc:
+            raise ConfigError(path, key, str(exc)) from None
 
 
 def _check_region_visible(scene: SceneConfig, camera: CameraModel, path) -> None:

@@ -1,7 +1,14 @@
 """One synthetic frame: traffic, world, light, rendering, camera effects and exact labels.
 
-Frame ``i`` of ``(scene, seed)`` depends only on the scene config, the seed
-and ``i``: its random streams are children of ``SeedSequence([seed, i])``.
+Frame ``i`` of ``(scene, seed)`` depends only on the scene config (and its
+plate and road mask files), the seed and ``i``: its random streams are
+children of ``SeedSequence([seed, i])``.
+
+With ``background.plate`` only the vehicles are rendered and composited over
+the real plate (:mod:`simgen.background`) instead of the synthetic world and
+sky; with ``background.road_mask`` the traffic keeps only vehicles on road
+pixels (:func:`simgen.traffic.on_road`). Camera effects and labels are the same
+in both modes.
 """
 from __future__ import annotations
 
@@ -15,6 +22,7 @@ from centerloc3d.geometry import CameraModel
 from centerloc3d.io.svld3d import Annotation
 from centerloc3d.scene import SceneConfig
 
+from .background import composite, scene_background
 from .labels import label_vehicles
 from .traffic import sample_traffic
 from .world import build_world
@@ -107,14 +115,21 @@ def camera_effects(image: np.ndarray, scene: SceneConfig, rng) -> tuple[np.ndarr
 
 
 def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, renderer) -> Frame:
-    """Render frame ``index`` of ``(scene, seed)`` with ``renderer`` (:class:`simgen.render.Renderer`)."""
+    """Render frame ``index`` of ``(scene, seed)`` with ``renderer`` (:class:`simgen.render.Renderer`).
+
+    Traffic -> world (empty with a plate) -> render -> sky, or composite over
+    the plate -> camera effects; labels come from the analytic projection.
+    """
     from vehicle_meshes import vehicle_parts
 
     t0 = time.perf_counter()
     rng = frame_streams(seed, index)
-    vehicles = sample_traffic(scene, camera, rng["traffic"])
+    background = scene_background(scene, camera.image_size)
+    plate = None if background is None else background.plate
+    road_mask = None if background is None else background.road_mask
+    vehicles = sample_traffic(scene, camera, rng["traffic"], road_mask=road_mask)
     _, _, y0, y1 = scene.region_bounds(camera)
-    world = build_world(scene, (y0, y1), rng["world"])
+    world = build_world(scene, (y0, y1), rng["world"], plate=plate is not None)
     placed = []
     for veh in vehicles:
         parts = vehicle_parts(veh.type, veh.dims, scene.traffic.style, rng["meshes"])
@@ -127,7 +142,11 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     t2 = time.perf_counter()
     labels = label_vehicles(camera, vehicles, out.instances)
     t3 = time.perf_counter()
-    color = add_sky(out.color.copy(), out.alpha, camera, world.sky_top, world.sky_horizon)
+    if plate is None:
+        color = add_sky(out.color.copy(), out.alpha, camera, world.sky_top, world.sky_horizon)
+    else:
+        coverage = out.coverage if out.coverage is not None else np.where(out.alpha, 255, 0).astype(np.uint8)
+        color = composite(plate, out.color, coverage)
     image, quality = camera_effects(color, scene, rng["look"])
     t4 = time.perf_counter()
     iid = image_id(scene, index)

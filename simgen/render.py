@@ -68,11 +68,18 @@ def camera_intrinsics_pose(camera: CameraModel) -> tuple[np.ndarray, np.ndarray,
 
 @dataclass
 class RenderOutput:
-    """``color (H, W, 3)`` uint8 RGB, ``alpha (H, W)`` bool (geometry drawn), ``instances (H, W)`` int32 (k = k-th vehicle, 0 = none)."""
+    """``color (H, W, 3)`` uint8 RGB, ``alpha (H, W)`` bool (geometry drawn), ``instances (H, W)`` int32 (k = k-th vehicle, 0 = none).
+
+    ``coverage (H, W)`` uint8 is the share of the pixel drawn (0..255): the
+    colour pass is multisampled over a transparent black background, so at
+    silhouette edges ``color`` is premultiplied by ``coverage / 255``
+    (OSMesa: 0 or 255 from the depth buffer).
+    """
 
     color: np.ndarray
     alpha: np.ndarray
     instances: np.ndarray
+    coverage: np.ndarray | None = None
 
 
 class Renderer:
@@ -223,5 +230,5 @@ class Renderer:
         else:
             instances = np.zeros(self.image_size[::-1], dtype=np.int32)
         # OSMesa returns RGB only: where nothing was drawn the depth buffer holds 0
-        alpha = rgba[..., 3] > 0 if rgba.shape[-1] == 4 else depth > 0
-        return RenderOutput(color=np.ascontiguousarray(rgba[..., :3]), alpha=alpha, instances=instances)
+        coverage = np.ascontiguousarray(rgba[..., 3]) if rgba.shape[-1] == 4 else np.where(depth > 0, 255, 0).astype(np.uint8)
+        return RenderOutput(color=np.ascontiguousarray(rgba[..., :3]), alpha=coverage > 0, instances=instances, coverage=coverage)

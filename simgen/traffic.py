@@ -20,7 +20,9 @@ Placement, per frame:
    one shows a uniformly chosen window of itself;
 5. kept: vehicles whose centre y lies in the region, that overlap no other,
    whose 8 vertices are all in front of the camera and whose projected box
-   meets the image. Fewer than ``n`` may remain.
+   meets the image, and, with a road mask (``background.road_mask``), whose
+   base point (vertex 1) and bottom-face centre project onto road pixels
+   (:func:`on_road`). Fewer than ``n`` may remain.
 """
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from centerloc3d.geometry import box_vertices, project_points
+from centerloc3d.geometry import box_vertices, perspective_from_center, project_points
 from vehicle_meshes.types import check_vehicle_type, sample_dims, sample_type
 
 MAX_FREE_GAP = 60.0  # m: gap range above min_gap at congestion 0
@@ -170,6 +172,29 @@ def in_view(camera, vertices) -> bool:
     return convex_polygons_intersect(hull, image, tol=0.0)
 
 
+def on_road(camera, vehicle: "Vehicle", road_mask: np.ndarray) -> bool:
+    """Whether ``vehicle``'s base point and bottom-face centre both project onto road pixels of ``road_mask``.
+
+    Args:
+        camera: the frame's camera (``.P``).
+        vehicle: a :class:`Vehicle`; its base point is vertex 1 of the official
+            order for the perspective its labels get (:func:`perspective_from_center`).
+        road_mask: ``(H, W)`` bool, True = road. A point projects onto the pixel
+            whose centre is nearest (pixel centres at integer coordinates); a point
+            behind the camera or outside the image is off the road.
+    """
+    base = vehicle.vertices(str(perspective_from_center(vehicle.center)))[1]
+    bottom = np.array([vehicle.center[0], vehicle.center[1], 0.0])
+    uv, depth = project_points(np.asarray(camera.P, dtype=np.float64), np.stack([base, bottom]), return_depth=True)
+    if not np.all(depth * np.sign(np.linalg.det(np.asarray(camera.P)[:, :3])) > 0):
+        return False
+    h, w = road_mask.shape
+    cols, rows = np.floor(uv[:, 0] + 0.5).astype(np.int64), np.floor(uv[:, 1] + 0.5).astype(np.int64)
+    if np.any((cols < 0) | (cols >= w) | (rows < 0) | (rows >= h)):
+        return False
+    return bool(np.all(road_mask[rows, cols]))
+
+
 def max_yaw_deviation(length: float, width: float, lane_width: float) -> float:
     """Largest ``|yaw deviation|`` (rad) for which the footprint's x extent fits ``lane_width``; < 0 if none does."""
     half_diag = math.hypot(length / 2, width / 2)
@@ -207,13 +232,15 @@ def _queue_positions(drafts, y0: float, y1: float, u: float) -> list[float]:
     return [start + y for y in ys]
 
 
-def sample_traffic(scene, camera, rng: np.random.Generator) -> list[Vehicle]:
+def sample_traffic(scene, camera, rng: np.random.Generator, road_mask: np.ndarray | None = None) -> list[Vehicle]:
     """The vehicles of one frame of ``scene`` seen by ``camera``, drawn from ``rng`` only.
 
     Args:
         scene: a :class:`centerloc3d.scene.SceneConfig` (its ``road``, ``traffic``, region).
         camera: the :class:`centerloc3d.geometry.CameraModel` (``.P``, ``.image_size``).
         rng: the frame's generator (see :func:`frame_rng`).
+        road_mask: ``(H, W)`` bool (True = road) or None; with it only vehicles
+            :func:`on_road` are kept (the draws from ``rng`` do not change).
 
     Returns:
         Vehicles sorted by lane then y; at most ``round(traffic.vehicles)`` of
@@ -235,6 +262,8 @@ def sample_traffic(scene, camera, rng: np.random.Generator) -> list[Vehicle]:
             if not y0 <= y <= y1:
                 continue
             vehicle = Vehicle(d["type"], np.array([d["x"], y, d["dims"][2] / 2]), d["dims"], d["yaw"], lane, d["direction"])
+            if road_mask is not None and not on_road(camera, vehicle, road_mask):
+                continue
             if _fits(vehicle, kept) and in_view(camera, vehicle.vertices()):
                 kept.append(vehicle)
     return kept

@@ -100,14 +100,20 @@ class World:
     sky_horizon: tuple = (0.75, 0.82, 0.9)
 
 
-def build_world(scene: SceneConfig, y_range: tuple[float, float], rng: np.random.Generator) -> World:
+def build_world(scene: SceneConfig, y_range: tuple[float, float], rng: np.random.Generator, plate: bool = False) -> World:
     """The static world of ``scene`` between ``y_range`` (m), randomised by ``rng``.
 
     Terrain (grass or urban pavement) far beyond the road, carriageways with
     shoulders, lane markings (dashed between lanes of a carriageway, solid at
     its edges), barriers in medians and at the edges, trees or buildings,
     and a distant skyline.
+
+    ``plate=True`` (a scene with ``background.plate``): an empty world, the
+    real plate shows everything static and only the vehicles are rendered
+    (``rng`` is not used).
     """
+    if plate:
+        return World(surfaces=[])
     road = scene.road
     y0, y1 = y_range
     lo, hi = road.extent_x
