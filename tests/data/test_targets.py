@@ -91,3 +91,37 @@ def test_input_size_must_divide_by_the_stride(tiny_dataset):
                np.zeros((0, 2)), np.zeros((0, 3)), np.zeros(0), None, None)
     with pytest.raises(ValueError, match="divisible"):
         encode_targets(s)
+
+
+def test_encode_then_decode_recovers_every_object(tiny_dataset):
+    """Targets scattered into output maps and decoded as predictions give back the labels (original pixels)."""
+    import cv2
+    import torch
+
+    from centerloc3d.decode import decode
+    from centerloc3d.io.svld3d import DatasetLayout, read_annotation, read_calibration
+
+    layout = DatasetLayout(tiny_dataset)
+    for iid in layout.annotation_ids()[:3]:
+        ann = read_annotation(layout.annotation(iid))
+        image = cv2.cvtColor(cv2.imread(str(layout.resolve_image(ann))), cv2.COLOR_BGR2RGB)
+        cam = read_calibration(layout.resolve_calibration(ann), ann.size[:2])
+        original = sample_from_labels(image, cam.P, ann.objects, iid)
+        s = to_input_size(original, (512, 288), "letterbox")
+        t = encode_targets(s, max_objects=64)
+        n = int(t["mask"].sum())
+        h, w = t["heatmap"].shape[1:]
+        maps = {"heatmap": torch.from_numpy(t["heatmap"])[None]}
+        for key, ch in (("offset", 2), ("vertex", 16), ("size", 3)):
+            m = torch.zeros(1, ch, h * w)
+            m[0, :, torch.from_numpy(t["ind"][:n])] = torch.from_numpy(t[key][:n]).T
+            maps[key] = m.reshape(1, ch, h, w)
+        det = decode(maps, torch.from_numpy(s.P)[None], torch.from_numpy(s.A)[None], K=100, score_threshold=0.99)[0]
+        assert len(det) == n == len(original)
+        # match decoded objects to labels by their centroid cell
+        order = [int(np.argmin(np.linalg.norm(original.center3d - c, axis=1))) for c in det.center3d]
+        assert sorted(order) == list(range(n))
+        np.testing.assert_allclose(det.vertex2d, original.vertex2d[order], atol=0.5)   # original image pixels
+        np.testing.assert_allclose(det.center3d, original.center3d[order], atol=0.01)  # 1 cm
+        np.testing.assert_allclose(det.dims, original.dims[order], atol=1e-5)
+        np.testing.assert_array_equal(det.cls, original.cls[order])
