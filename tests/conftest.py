@@ -51,3 +51,26 @@ def scene_camera(paper_scenes):
         return CameraModel(**args)
 
     return make
+
+
+SMALL_SCENE = """name: {name}
+camera: {{focal: {focal}, tilt: {tilt}, pan: 0.26604, height: 10.11908, image_size: [{w}, {h}]}}
+region: {{along: {along}, across: 25}}
+road:
+  carriageways:
+    - {{lanes: 2, direction: toward, offset: 0.5}}
+    - {{lanes: 2, direction: away, offset: 10.0}}
+traffic: {traffic}
+"""
+
+
+@pytest.fixture(scope="session")
+def small_scene_yaml():
+    """Factory: the YAML text of scene A's view at a small size (the focal scales with the width) for fast tests."""
+
+    def make(name: str, *, width: int = 480, tilt: float = 0.17874, along: float = 80,
+             traffic: str = "{vehicles: [5, 8]}") -> str:
+        return SMALL_SCENE.format(name=name, focal=round(2878.13 * width / 1920, 4), tilt=tilt, w=width,
+                                  h=width * 9 // 16, along=along, traffic=traffic)
+
+    return make

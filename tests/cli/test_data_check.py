@@ -9,15 +9,6 @@ import pytest
 from centerloc3d.io.svld3d import DatasetLayout, flat_list_line, read_annotation
 
 EXE = Path(sys.executable).with_name("centerloc3d")
-SCENE = """name: tiny
-camera: {focal: 479.69, tilt: 0.17874, pan: 0.26604, height: 10.11908, image_size: [320, 180]}
-region: {along: 80, across: 25}
-road:
-  carriageways:
-    - {lanes: 2, direction: toward, offset: 0.5}
-    - {lanes: 2, direction: away, offset: 10.0}
-traffic: {vehicles: [5, 8], mix: {Car: 0.6, Truck: 0.2, Bus: 0.2}}
-"""
 
 
 def run(*args):
@@ -25,12 +16,12 @@ def run(*args):
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory) -> Path:
+def dataset(tmp_path_factory, small_scene_yaml) -> Path:
     from simgen.dataset import generate
 
     folder = tmp_path_factory.mktemp("data_check")
     scene = folder / "tiny.yaml"
-    scene.write_text(SCENE)
+    scene.write_text(small_scene_yaml("tiny", width=320, traffic="{vehicles: [5, 8], mix: {Car: 0.6, Truck: 0.2, Bus: 0.2}}"))
     generate(scene, 4, folder / "ds", seed=0, progress=False)
     return folder / "ds"
 

@@ -3,15 +3,6 @@ from pathlib import Path
 
 import pytest
 
-SCENE = """name: eng
-camera: {focal: 719.5325, tilt: 0.17874, pan: 0.26604, height: 10.11908, image_size: [480, 270]}
-region: {along: 60, across: 25}
-road:
-  carriageways:
-    - {lanes: 2, direction: toward, offset: 0.5}
-    - {lanes: 2, direction: away, offset: 10.0}
-traffic: {vehicles: [4, 6]}
-"""
 
 CONFIG = """seed: 3
 data:
@@ -27,12 +18,12 @@ log: {{tensorboard: {tb}, images: 1}}
 
 
 @pytest.fixture(scope="session")
-def engine_data(tmp_path_factory) -> Path:
+def engine_data(tmp_path_factory, small_scene_yaml) -> Path:
     from simgen.dataset import generate
 
     tmp = tmp_path_factory.mktemp("engine")
     scene = tmp / "eng.yaml"
-    scene.write_text(SCENE)
+    scene.write_text(small_scene_yaml("eng", along=60, traffic="{vehicles: [4, 6]}"))
     generate(scene, 6, tmp / "data", seed=0, progress=False)
     return tmp / "data"
 

@@ -16,18 +16,9 @@ from centerloc3d.scene import load_scene
 
 EXE = Path(sys.executable).with_name("centerloc3d")
 
-# tests/data's small scene, tilted a little more (0.30 rad) so that the horizon (v = cy - f tan(tilt) = -88 px)
+# the small test scene (tests/conftest.py), tilted a little more (0.30 rad) so that the horizon (v = cy - f tan(tilt) = -88 px)
 # lies above the image: every pixel then back-projects in front of the camera and decoding keeps exactly K peaks
 # even from an untrained network.
-SCENE = """name: predscene
-camera: {focal: 719.5325, tilt: 0.30, pan: 0.26604, height: 10.11908, image_size: [480, 270]}
-region: {along: 60, across: 25}
-road:
-  carriageways:
-    - {lanes: 2, direction: toward, offset: 0.5}
-    - {lanes: 2, direction: away, offset: 10.0}
-traffic: {vehicles: [4, 8]}
-"""
 
 CONFIG = """seed: 0
 data:
@@ -42,7 +33,7 @@ log: {{tensorboard: false}}
 
 
 @pytest.fixture(scope="session")
-def trained(tmp_path_factory):
+def trained(tmp_path_factory, small_scene_yaml):
     """A scene, 4 generated frames and a checkpoint trained one step on them."""
     from simgen.dataset import generate
 
@@ -51,7 +42,7 @@ def trained(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("predict")
     scene = tmp / "predscene.yaml"
-    scene.write_text(SCENE)
+    scene.write_text(small_scene_yaml("predscene", tilt=0.30, along=60, traffic="{vehicles: [4, 8]}"))
     root = tmp / "data"
     generate(scene, 4, root, seed=0, progress=False)
     cfg = tmp / "cfg.yaml"
