@@ -1,5 +1,7 @@
-# The fast CPU config of `make demo`: ResNet-18, 512x288 input (the 16:9 frames resized, no padding),
-# a short schedule. Data: synthetic frames of scenes A and edge_pan0 written by scripts/demo.py.
+# The fast CPU config of `make demo`: ResNet-18 with a 128-channel FPN, 512x288 input (the 16:9 frames
+# resized, no padding), 4 epochs (about 15 minutes on a 2-core CPU). The dimension loss is weighted 1.0
+# instead of the paper's 0.1: with so few steps the 3D boxes' size is what limits the 3D IoU.
+# Data: synthetic frames of scenes demo_A and demo_pan0 written by scripts/demo.py.
 seed: 0
 data:
   train: [{root: runs/demo/data, split: train}]
@@ -10,9 +12,12 @@ data:
   workers: 2
 model:
   backbone: resnet18
+  fpn_channels: 128
+loss:
+  weights: {size: 1.0}
 augment: {enabled: true, color_jitter: 0.2, hue: 3, flip: 0.5, perspective: 0.0}
 schedule:
-  epochs: 6
+  epochs: 4
   frozen_epochs: 0
   batch_size: 8
   lr: 1.0e-3
