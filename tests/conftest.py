@@ -34,6 +34,15 @@ def svld3d_dir(reference_dir) -> Path:
 
 
 @pytest.fixture(scope="session")
+def brno_session(reference_dir) -> Path:
+    """The BrnoCompSpeed reference session (gt_data.pkl, system_*.json, screen.png, video_mask.png)."""
+    path = reference_dir / "brnocompspeed" / "session0_left"
+    if not (path / "gt_data.pkl").is_file():
+        pytest.skip(f"BrnoCompSpeed reference session not found at {path}")
+    return path
+
+
+@pytest.fixture(scope="session")
 def paper_scenes() -> dict:
     """``{name: (focal px, tilt rad, pan rad, height m, (width, height) px)}`` of the paper's scenes."""
     return dict(PAPER_SCENES)

@@ -137,6 +137,15 @@ def _vector(path, where: str, value, sizes=(3,)) -> np.ndarray:
     return a
 
 
+def _require_keys(path, where: str, record, keys) -> None:
+    """``record`` must be a mapping holding ``keys``; errors name the file and the field."""
+    if not isinstance(record, dict):
+        raise DataFormatError(path, where, f"must be a mapping, got {type(record).__name__}")
+    for key in keys:
+        if key not in record:
+            raise DataFormatError(path, f"{where}.{key}", "missing")
+
+
 def _point(path, where: str, value) -> np.ndarray:
     """A homogeneous image point -> ``(3,)`` with last coordinate 1."""
     p = _vector(path, where, value, (2, 3))
@@ -186,11 +195,7 @@ def validate_gt(gt, path="<gt_data>") -> dict:
     measurements = []
     for i, m in enumerate(dms):
         where = f"distanceMeasurement[{i}]"
-        if not isinstance(m, dict):
-            raise DataFormatError(path, where, f"must be a dict, got {type(m).__name__}")
-        for key in ("p1", "p2", "distance", "toVP1"):
-            if key not in m:
-                raise DataFormatError(path, f"{where}.{key}", "missing")
+        _require_keys(path, where, m, ("p1", "p2", "distance", "toVP1"))
         item = dict(m)
         item["p1"] = _point(path, f"{where}.p1", m["p1"])
         item["p2"] = _point(path, f"{where}.p2", m["p2"])
@@ -315,11 +320,7 @@ def load_system_result(path) -> SystemResult:
     cars = []
     for i, car in enumerate(cars_in):
         where = f"cars[{i}]"
-        if not isinstance(car, dict):
-            raise DataFormatError(path, where, f"must be an object, got {type(car).__name__}")
-        for key in ("id", "frames", "posX", "posY"):
-            if key not in car:
-                raise DataFormatError(path, f"{where}.{key}", "missing")
+        _require_keys(path, where, car, ("id", "frames", "posX", "posY"))
         item = dict(car)
         item["id"] = int(_number(path, f"{where}.id", car["id"]))
         item["frames"] = [int(f) for f in _track(path, f"{where}.frames", car["frames"])]

@@ -17,7 +17,6 @@ from centerloc3d.io.brnocompspeed import distance_errors, load_gt_data
 from centerloc3d.io.svld3d import read_calibration, write_calibration
 
 EXE = Path(sys.executable).with_name("centerloc3d")
-SESSION = "brnocompspeed/session0_left"
 OPTIMAL = "system_dubska_optimal_calib.json"
 
 
@@ -26,11 +25,8 @@ def run(*args):
 
 
 @pytest.fixture(scope="module")
-def session_dir(reference_dir):
-    path = reference_dir / SESSION
-    if not (path / "gt_data.pkl").is_file():
-        pytest.skip(f"BrnoCompSpeed reference session not found at {path}")
-    return path
+def session_dir(brno_session):
+    return brno_session
 
 
 def perturbed_result(session_dir, tmp_path, dvp1=(30.0, 0.0), scale=1.12):

@@ -24,16 +24,12 @@ from centerloc3d.io.brnocompspeed import (
 from centerloc3d.io.calib_files import read_brno_calibration
 from centerloc3d.io.files import DataFormatError
 
-SESSION = "brnocompspeed/session0_left"
 OPTIMAL = "system_dubska_optimal_calib.json"
 
 
 @pytest.fixture(scope="module")
-def session_dir(reference_dir):
-    path = reference_dir / SESSION
-    if not (path / "gt_data.pkl").is_file():
-        pytest.skip(f"BrnoCompSpeed reference session not found at {path}")
-    return path
+def session_dir(brno_session):
+    return brno_session
 
 
 @pytest.fixture(scope="module")
