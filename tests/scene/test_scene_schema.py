@@ -27,7 +27,13 @@ def test_paper_scenes_match_table_4(name):
     assert (scene.region.along, scene.region.across) == region
 
 
-@pytest.mark.parametrize("path", sorted(SCENES.glob("*.yaml")), ids=lambda p: p.stem)
+REFERENCE = SCENES.parent.parent / "shared" / "reference"
+NEEDS_REFERENCE = pytest.mark.skipif(not REFERENCE.is_dir(), reason=f"real reference files not found at {REFERENCE}")
+ALL_SCENES = [pytest.param(p, id=p.stem, marks=NEEDS_REFERENCE if "shared/reference" in p.read_text() else ())
+              for p in sorted(SCENES.glob("*.yaml"))]
+
+
+@pytest.mark.parametrize("path", ALL_SCENES)
 def test_every_scene_loads_and_its_road_is_in_view(path):
     scene = load_scene(path)
     cam = scene.camera_model()

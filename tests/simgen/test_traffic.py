@@ -14,7 +14,10 @@ from simgen.traffic import (
 )
 
 SCENES_DIR = Path(__file__).parents[2] / "scenes"
-SCENE_NAMES = sorted(p.stem for p in SCENES_DIR.glob("*.yaml"))
+REFERENCE = Path(__file__).parents[2].parent / "shared" / "reference"
+# scenes on a real view (brno_example) need the reference files beside the repository
+SCENE_NAMES = sorted(p.stem for p in SCENES_DIR.glob("*.yaml")
+                     if REFERENCE.is_dir() or "shared/reference" not in p.read_text())
 FRAMES = 15
 
 
