@@ -29,7 +29,7 @@ def main() -> None:
     from simgen.dataset import generate
 
     p = argparse.ArgumentParser()
-    p.add_argument("--frames", type=int, default=24)
+    p.add_argument("--frames", type=int, default=60)
     p.add_argument("--backend", default="egl")
     args = p.parse_args()
     print(f"{'size':>10} {'workers':>7} {'frames/s':>9} | per frame (ms): scene render labels effects encode write | peak RSS/worker")

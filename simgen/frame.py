@@ -56,8 +56,23 @@ def sample_light(scene: SceneConfig, rng) -> dict:
             "sun_intensity": a.sun_intensity.sample(rng), "ambient": a.ambient.sample(rng)}
 
 
+_SKY_CACHE: dict = {}
+
+
 def sky_weights(camera: CameraModel, rows: int) -> np.ndarray:
-    """``(rows, W, 1)`` float32 sky blend weight of the top ``rows`` rows: 0 at and below the horizon, 1 an image height above."""
+    """``(rows, W, 1)`` float32 sky blend weight of the top ``rows`` rows: 0 at and below the horizon, 1 an image height above.
+
+    Cached per camera and row count (a worker renders one camera).
+    """
+    key = (camera.P.tobytes(), camera.image_size, rows)
+    if key not in _SKY_CACHE:
+        if len(_SKY_CACHE) > 8:
+            _SKY_CACHE.clear()
+        _SKY_CACHE[key] = _sky_weights(camera, rows)
+    return _SKY_CACHE[key]
+
+
+def _sky_weights(camera: CameraModel, rows: int) -> np.ndarray:
     w, h = camera.image_size
     a, b, c = camera.horizon()
     cols = np.arange(w, dtype=np.float64)[None, :]
@@ -72,10 +87,10 @@ def add_sky(color: np.ndarray, alpha: np.ndarray, camera: CameraModel, top, hori
     if len(empty_rows) == 0:
         return color
     n = int(empty_rows[-1]) + 1
-    t = sky_weights(camera, n)
     empty = ~alpha[:n]
-    sky = (1.0 - t) * (np.asarray(horizon, dtype=np.float32) * 255) + t * (np.asarray(top, dtype=np.float32) * 255)
-    color[:n][empty] = np.clip(sky[empty], 0, 255).astype(np.uint8)
+    t = sky_weights(camera, n)[empty]  # (K, 1) for the K empty pixels only
+    lo, hi = np.asarray(horizon, dtype=np.float32) * 255, np.asarray(top, dtype=np.float32) * 255
+    color[:n][empty] = np.clip(lo + t * (hi - lo), 0, 255).astype(np.uint8)
     return color
 
 
