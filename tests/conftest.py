@@ -83,3 +83,19 @@ def small_scene_yaml():
                                   h=width * 9 // 16, along=along, traffic=traffic)
 
     return make
+
+
+@pytest.fixture(scope="session")
+def small_dataset(tmp_path_factory, small_scene_yaml):
+    """Factory: generate ``frames`` frames of a small scene (see ``small_scene_yaml``); returns ``(scene_yaml, root)``."""
+
+    def make(name: str, frames: int, seed: int = 0, **scene) -> tuple[Path, Path]:
+        from simgen.dataset import generate
+
+        folder = tmp_path_factory.mktemp(name)
+        path = folder / f"{name}.yaml"
+        path.write_text(small_scene_yaml(name, **scene))
+        generate(path, frames, folder / "data", seed=seed, progress=False)
+        return path, folder / "data"
+
+    return make

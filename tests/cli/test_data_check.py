@@ -16,14 +16,8 @@ def run(*args):
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory, small_scene_yaml) -> Path:
-    from simgen.dataset import generate
-
-    folder = tmp_path_factory.mktemp("data_check")
-    scene = folder / "tiny.yaml"
-    scene.write_text(small_scene_yaml("tiny", width=320, traffic="{vehicles: [5, 8], mix: {Car: 0.6, Truck: 0.2, Bus: 0.2}}"))
-    generate(scene, 4, folder / "ds", seed=0, progress=False)
-    return folder / "ds"
+def dataset(small_dataset) -> Path:
+    return small_dataset("tiny", 4, width=320, traffic="{vehicles: [5, 8], mix: {Car: 0.6, Truck: 0.2, Bus: 0.2}}")[1]
 
 
 def test_a_generated_dataset_passes_with_statistics(dataset, tmp_path):

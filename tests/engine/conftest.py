@@ -12,27 +12,31 @@ data:
   max_objects: 16
   workers: 0
 model: {{backbone: resnet18}}
-schedule: {{epochs: {epochs}, frozen_epochs: 1, batch_size_frozen: 2, batch_size: 2, steps_per_epoch: 2, lr: {lr}, max_nonfinite_steps: 2}}
+schedule: {{epochs: {epochs}, frozen_epochs: {frozen}, batch_size_frozen: 2, batch_size: 2, steps_per_epoch: {steps}, lr: {lr}, max_nonfinite_steps: 2}}
 log: {{tensorboard: {tb}, images: 1}}
 """
 
 
-@pytest.fixture(scope="session")
-def engine_data(tmp_path_factory, small_scene_yaml) -> Path:
-    from simgen.dataset import generate
+def tiny_train_config(root, epochs=2, lr=1e-3, tb="false", frozen=1, steps=2) -> str:
+    """YAML of a ResNet-18 run at 128x96 over ``root`` (a few seconds an epoch)."""
+    return CONFIG.format(root=root, epochs=epochs, lr=lr, tb=tb, frozen=frozen, steps=steps)
 
-    tmp = tmp_path_factory.mktemp("engine")
-    scene = tmp / "eng.yaml"
-    scene.write_text(small_scene_yaml("eng", along=60, traffic="{vehicles: [4, 6]}"))
-    generate(scene, 6, tmp / "data", seed=0, progress=False)
-    return tmp / "data"
+
+@pytest.fixture(scope="session")
+def train_config_text():
+    return tiny_train_config
+
+
+@pytest.fixture(scope="session")
+def engine_data(small_dataset) -> Path:
+    return small_dataset("eng", 6, along=60, traffic="{vehicles: [4, 6]}")[1]
 
 
 @pytest.fixture
 def make_config(tmp_path, engine_data):
     def make(epochs=2, lr=1e-3, tb="false", name="cfg.yaml"):
         path = tmp_path / name
-        path.write_text(CONFIG.format(root=engine_data, epochs=epochs, lr=lr, tb=tb))
+        path.write_text(tiny_train_config(engine_data, epochs=epochs, lr=lr, tb=tb))
         return path
 
     return make

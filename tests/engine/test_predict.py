@@ -20,33 +20,16 @@ EXE = Path(sys.executable).with_name("centerloc3d")
 # lies above the image: every pixel then back-projects in front of the camera and decoding keeps exactly K peaks
 # even from an untrained network.
 
-CONFIG = """seed: 0
-data:
-  train: [{{root: {root}}}]
-  input_size: [128, 96]
-  resize: resize
-  workers: 0
-model: {{backbone: resnet18}}
-schedule: {{epochs: 1, frozen_epochs: 0, batch_size_frozen: 2, batch_size: 2, steps_per_epoch: 1}}
-log: {{tensorboard: false}}
-"""
-
-
 @pytest.fixture(scope="session")
-def trained(tmp_path_factory, small_scene_yaml):
+def trained(tmp_path_factory, small_dataset, train_config_text):
     """A scene, 4 generated frames and a checkpoint trained one step on them."""
-    from simgen.dataset import generate
-
     from centerloc3d.engine.config import load_train_config
     from centerloc3d.engine.train import train
 
     tmp = tmp_path_factory.mktemp("predict")
-    scene = tmp / "predscene.yaml"
-    scene.write_text(small_scene_yaml("predscene", tilt=0.30, along=60, traffic="{vehicles: [4, 8]}"))
-    root = tmp / "data"
-    generate(scene, 4, root, seed=0, progress=False)
+    scene, root = small_dataset("predscene", 4, tilt=0.30, along=60, traffic="{vehicles: [4, 8]}")
     cfg = tmp / "cfg.yaml"
-    cfg.write_text(CONFIG.format(root=root))
+    cfg.write_text(train_config_text(root, epochs=1, frozen=0, steps=1))
     run = tmp / "run"
     train(load_train_config(cfg), run, progress=False)
     (run / "last.pt").unlink()  # the same weights as best.pt after one epoch; spare the disk

@@ -439,10 +439,8 @@ def test_ground_distances_match_brnocompspeed_synthetic(index):
     _check_brno_distances(*_vp_configs()[index])
 
 
-def test_ground_distances_match_brnocompspeed_reference(reference_dir):
-    path = reference_dir / "brnocompspeed" / "session0_left" / "system_dubska_optimal_calib.json"
-    if not path.exists():
-        pytest.skip(f"{path} not found")
+def test_ground_distances_match_brnocompspeed_reference(brno_session):
+    path = brno_session / "system_dubska_optimal_calib.json"
     calib = json.loads(path.read_text())["camera_calibration"]
     _check_brno_distances(calib["vp1"], calib["vp2"], calib["pp"], calib["scale"])
 
