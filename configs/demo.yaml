@@ -1,6 +1,9 @@
 # The fast CPU config of `make demo`: ResNet-18 with a 128-channel FPN, 512x288 input (the 16:9 frames
-# resized, no padding), 4 epochs (about 15 minutes on a 2-core CPU). The dimension loss is weighted 1.0
-# instead of the paper's 0.1: with so few steps the 3D boxes' size is what limits the 3D IoU.
+# resized, no padding), 4 epochs at a constant learning rate (about 17 minutes on a 2-core CPU; a warm-up
+# + cosine schedule over the same steps measured worse here: AP3D@0.5 0.12 against 0.29). The dimension
+# loss is weighted 1.0 instead of the paper's 0.1: with so few steps the 3D boxes' size is what limits the
+# 3D IoU. Evaluation keeps peaks down to 0.05: AP is computed over the ranked detections, a higher
+# threshold only cuts recall.
 # Data: synthetic frames of scenes demo_A and demo_pan0 written by scripts/demo.py.
 seed: 0
 data:
@@ -23,5 +26,5 @@ schedule:
   lr: 1.0e-3
   plateau_patience: 2
   early_stop_patience: 4
-eval: {K: 64, score_threshold: 0.2}
+eval: {K: 64, score_threshold: 0.05}
 log: {tensorboard: true, images: 2}

@@ -59,8 +59,9 @@ def sample_light(scene: SceneConfig, rng) -> dict:
 _SKY_CACHE: dict = {}
 
 
-def sky_weights(camera: CameraModel, rows: int) -> np.ndarray:
-    """``(rows, W, 1)`` float32 sky blend weight of the top ``rows`` rows: 0 at and below the horizon, 1 an image height above.
+def sky_levels(camera: CameraModel, rows: int) -> np.ndarray:
+    """``(rows, W, 3)`` uint8 sky blend weight of the top ``rows`` rows in 1/255: 0 at and below the horizon,
+    255 an image height above it (the same in the three channels).
 
     Cached per camera and row count (a worker renders one camera).
     """
@@ -68,63 +69,86 @@ def sky_weights(camera: CameraModel, rows: int) -> np.ndarray:
     if key not in _SKY_CACHE:
         if len(_SKY_CACHE) > 8:
             _SKY_CACHE.clear()
-        _SKY_CACHE[key] = _sky_weights(camera, rows)
+        w, h = camera.image_size
+        a, b, c = camera.horizon()
+        cols = np.arange(w, dtype=np.float64)[None, :]
+        horizon_row = -(a * cols + c) / b if abs(b) > 1e-9 else np.full_like(cols, float(h))
+        r = np.arange(rows, dtype=np.float64)[:, None]
+        level = np.round(255 * np.clip((horizon_row - r) / h, 0.0, 1.0)).astype(np.uint8)
+        _SKY_CACHE[key] = np.repeat(level[..., None], 3, axis=2)
     return _SKY_CACHE[key]
 
 
-def _sky_weights(camera: CameraModel, rows: int) -> np.ndarray:
-    w, h = camera.image_size
-    a, b, c = camera.horizon()
-    cols = np.arange(w, dtype=np.float64)[None, :]
-    horizon_row = -(a * cols + c) / b if abs(b) > 1e-9 else np.full_like(cols, float(h))
-    r = np.arange(rows, dtype=np.float64)[:, None]
-    return np.clip((horizon_row - r) / h, 0.0, 1.0).astype(np.float32)[..., None]
-
-
 def add_sky(color: np.ndarray, alpha: np.ndarray, camera: CameraModel, top, horizon) -> np.ndarray:
-    """Fill the pixels where nothing was drawn (uint8 RGB ``color``, in place) with a vertical sky gradient."""
+    """Fill the pixels where nothing was drawn (uint8 RGB ``color``, in place) with a vertical sky gradient
+    from the ``horizon`` colour to the ``top`` colour (rgb in [0, 1]) an image height above the horizon."""
     empty_rows = np.flatnonzero(~alpha.all(axis=1))
     if len(empty_rows) == 0:
         return color
     n = int(empty_rows[-1]) + 1
-    empty = ~alpha[:n]
-    t = sky_weights(camera, n)[empty]  # (K, 1) for the K empty pixels only
-    lo, hi = np.asarray(horizon, dtype=np.float32) * 255, np.asarray(top, dtype=np.float32) * 255
-    color[:n][empty] = np.clip(lo + t * (hi - lo), 0, 255).astype(np.uint8)
+    lo, hi = np.asarray(horizon, dtype=np.float64) * 255, np.asarray(top, dtype=np.float64) * 255
+    lut = np.clip(np.round(lo + np.arange(256)[:, None] / 255.0 * (hi - lo)), 0, 255).astype(np.uint8)  # (256, 3)
+    sky = cv2.LUT(sky_levels(camera, n), lut.reshape(256, 1, 3))
+    np.copyto(color[:n], sky, where=~alpha[:n, :, None])
     return color
 
 
 _NOISE_BANK: dict = {}
 _NOISE_SLACK = 1 << 16
+_NOISE_ZERO, _NOISE_UNIT = 128, 16  # bank value = 128 + 16 z for a standard normal z, clipped to 0..255 (+- 8 sigma)
 
 
 def noise_bank(size: int) -> np.ndarray:
-    """A fixed bank of ``size + 65536`` standard normal values as int16 in units of 1/16 (made once per process)."""
+    """A fixed bank of ``size + 65536`` standard normal values as uint8 ``128 + 16 z`` (made once per process)."""
     if size not in _NOISE_BANK:
         g = np.random.default_rng(20221130)
         _NOISE_BANK.clear()
-        _NOISE_BANK[size] = np.round(16 * g.standard_normal(size + _NOISE_SLACK, dtype=np.float32)).astype(np.int16)
+        z = g.standard_normal(size + _NOISE_SLACK, dtype=np.float32)
+        z *= _NOISE_UNIT  # in place: a 1080p bank is 6 M values
+        z += _NOISE_ZERO + 0.5
+        np.clip(z, 0.0, 255.5, out=z)
+        _NOISE_BANK[size] = z.astype(np.uint8)  # truncation of x + 0.5: rounding
     return _NOISE_BANK[size]
 
 
-def camera_effects(image: np.ndarray, scene: SceneConfig, rng) -> tuple[np.ndarray, int]:
-    """Exposure, blur and sensor noise on a uint8 image; returns it and the JPEG quality to encode it with.
+_SCRATCH: dict = {}
+
+
+def _scratch(shape) -> np.ndarray:
+    """A uint8 buffer of ``shape`` reused by every frame of the process (fresh 1080p arrays cost page faults)."""
+    if _SCRATCH.get("buf") is None or _SCRATCH["buf"].shape != tuple(shape):
+        _SCRATCH["buf"] = np.empty(shape, dtype=np.uint8)
+    return _SCRATCH["buf"]
+
+
+def camera_effects(image: np.ndarray, scene: SceneConfig, rng, out: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    """Exposure, blur and sensor noise on a uint8 image; returns the result and the JPEG quality to encode it with.
+
+    Args:
+        image: ``(H, W, 3)`` uint8.
+        scene: its ``appearance`` ranges are sampled with ``rng``.
+        out: where the result goes (``image`` itself is allowed); None: a new array.
 
     Sensor noise is Gaussian, read from a fixed bank at an offset drawn from
     ``rng`` (generating millions of normal values per frame would cost more
-    than the rendering of the frame's vehicles).
+    than the rendering of the frame's vehicles); the bank is uint8 so that
+    exposure and noise are one saturating uint8 pass.
     """
     a = scene.appearance
     exposure = a.exposure.sample(rng)
     sigma = a.blur.sample(rng)
     noise_std = a.noise_std.sample(rng)
     offset = int(rng.integers(_NOISE_SLACK))
-    img = cv2.GaussianBlur(image, (0, 0), sigma) if sigma > 0.05 else image
+    out = np.empty_like(image) if out is None else out
+    # up to sigma 0.8 a 3x3 kernel (the taps OpenCV's 5x5 adds hold < 2 % of the weight), else OpenCV's size
+    ksize = (3, 3) if sigma <= 0.8 else (0, 0)
+    img = cv2.GaussianBlur(image, ksize, sigma, dst=_scratch(image.shape)) if sigma > 0.05 else image
     if noise_std > 0:  # exposure and noise in one saturating pass (blur and exposure commute)
         noise = noise_bank(img.size)[offset:offset + img.size].reshape(img.shape)
-        img = cv2.addWeighted(img, exposure, noise, noise_std / 16.0, 0.0, dtype=cv2.CV_8U)
+        gain = noise_std / _NOISE_UNIT
+        img = cv2.addWeighted(img, exposure, noise, gain, -_NOISE_ZERO * gain, dst=out)
     else:
-        img = cv2.convertScaleAbs(img, alpha=exposure)
+        img = cv2.convertScaleAbs(img, alpha=exposure, dst=out)
     quality = int(round(a.jpeg_quality.sample(rng)))
     return img, quality
 
@@ -158,11 +182,11 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     labels = label_vehicles(camera, vehicles, out.instances)
     t3 = time.perf_counter()
     if plate is None:
-        color = add_sky(out.color.copy(), out.alpha, camera, world.sky_top, world.sky_horizon)
+        color = add_sky(out.color, out.alpha, camera, world.sky_top, world.sky_horizon)  # the frame owns out.color
     else:
         coverage = out.coverage if out.coverage is not None else np.where(out.alpha, 255, 0).astype(np.uint8)
         color = composite(plate, out.color, coverage)
-    image, quality = camera_effects(color, scene, rng["look"])
+    image, quality = camera_effects(color, scene, rng["look"], out=color)
     t4 = time.perf_counter()
     iid = image_id(scene, index)
     w, h = camera.image_size

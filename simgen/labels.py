@@ -51,6 +51,36 @@ def rasterize(hull: np.ndarray, image_size) -> tuple[np.ndarray, tuple[int, int]
     return inside, (int(x0), int(y0))
 
 
+def pixel_count(hull: np.ndarray, image_size) -> int:
+    """Number of pixels of a convex polygon inside the image: ``rasterize(hull, image_size)[0].sum()``.
+
+    Same pixel-centre rule as :func:`rasterize`, counted row by row: on the
+    row of pixel centres ``y`` every edge bounds ``x`` from one side, so a row
+    costs one bound per edge instead of one test per pixel.
+    """
+    w, h = image_size
+    x0, y0 = np.clip(np.floor(hull.min(0)).astype(int), 0, [w - 1, h - 1])
+    x1, y1 = np.clip(np.ceil(hull.max(0)).astype(int) + 1, 1, [w, h])
+    a = hull
+    b = np.roll(hull, -1, axis=0)
+    orient = np.sign(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1])) or 1.0
+    py = np.arange(y0, y1, dtype=np.float64)[:, None]                                    # (R, 1)
+    # inside edge (a, b): orient * ((bx - ax) (py - ay) - (by - ay) (px - ax)) >= 0, i.e. slope * px + c >= 0
+    slope = -orient * (b[:, 1] - a[:, 1])                                                 # (E,)
+    c = orient * ((b[:, 0] - a[:, 0]) * (py - a[:, 1]) + (b[:, 1] - a[:, 1]) * a[:, 0])   # (R, E)
+    lo = np.full(len(py), float(x0))
+    hi = np.full(len(py), float(x1 - 1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = -c / slope
+    up, down, flat = slope > 0, slope < 0, slope == 0
+    if up.any():
+        lo = np.maximum(lo, np.ceil(bound[:, up]).max(1))
+    if down.any():
+        hi = np.minimum(hi, np.floor(bound[:, down]).min(1))
+    rows = (c[:, flat] >= 0).all(1) if flat.any() else np.ones(len(py), dtype=bool)
+    return int(np.sum(np.clip(hi - lo + 1, 0, None)[rows]))
+
+
 def label_vehicles(camera: CameraModel, vehicles, instances: np.ndarray | None, digits: int = 4) -> list[ObjectLabel]:
     """Official labels of ``vehicles`` (``simgen.traffic.Vehicle``) in the order given.
 
@@ -65,26 +95,32 @@ def label_vehicles(camera: CameraModel, vehicles, instances: np.ndarray | None, 
         ``truncation`` and ``yaw`` (rad).
     """
     labels = []
-    for k, veh in enumerate(vehicles, 1):
-        persp = str(perspective_from_center(veh.center))
-        v3 = box_vertices(veh.center, veh.dims, veh.yaw, persp)
-        v2 = project_points(camera.P, v3)
+    if not len(vehicles):
+        return labels
+    persp = perspective_from_center(np.array([veh.center for veh in vehicles], dtype=np.float64))
+    v3s = box_vertices(np.array([veh.center for veh in vehicles], dtype=np.float64),
+                       np.array([veh.dims for veh in vehicles], dtype=np.float64),
+                       np.array([veh.yaw for veh in vehicles], dtype=np.float64), persp)         # (N, 8, 3)
+    v2s = project_points(camera.P, v3s.reshape(-1, 3)).reshape(-1, 8, 2)                       # (N, 8, 2)
+    boxes = np.round(box_2d(v2s, camera.image_size), digits)                                   # (N, 4)
+    for k, (veh, v3, v2) in enumerate(zip(vehicles, v3s, v2s), 1):
         hull = silhouette(v2)
         trunc = truncation(hull, camera.image_size)
         if instances is not None:
-            own, (x0, y0) = rasterize(hull, camera.image_size)
-            # vehicle k's pixels all lie inside its silhouette's bounding box (the crop of ``own``)
-            shown = np.count_nonzero(instances[y0:y0 + own.shape[0], x0:x0 + own.shape[1]] == k)
-            vis = float(min(shown / max(own.sum(), 1), 1.0))
+            # vehicle k's pixels all lie inside its silhouette's bounding box
+            x0, y0 = np.clip(np.floor(hull.min(0)).astype(int), 0, None)
+            x1, y1 = np.ceil(hull.max(0)).astype(int) + 1
+            shown = np.count_nonzero(instances[y0:max(y1, y0), x0:max(x1, x0)] == k)
+            vis = float(min(shown / max(pixel_count(hull, camera.image_size), 1), 1.0))
         else:
             vis = 1.0
         v2r = np.round(v2, digits)
         labels.append(ObjectLabel(
             type=veh.type,
-            bbox2d=np.round(box_2d(v2, camera.image_size), digits),
+            bbox2d=boxes[k - 1],
             vertex2d=v2r,
             dims=np.asarray(veh.dims, dtype=np.float64),
-            perspective=persp,
+            perspective=str(persp[k - 1]),
             base_point=v2r[1].copy(),
             vertex3d=v3,
             centroid2d=np.round(v2.mean(0), digits),

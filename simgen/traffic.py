@@ -165,6 +165,11 @@ def in_view(camera, vertices) -> bool:
     if not np.all(depth * np.sign(np.linalg.det(P[:, :3])) > 0):
         return False
     w, h = camera.image_size
+    u, v = uv[:, 0], uv[:, 1]
+    if np.any((u > 0) & (u < w) & (v > 0) & (v < h)):  # a vertex strictly inside: the hull overlaps the image
+        return True
+    if u.max() <= 0 or u.min() >= w or v.max() <= 0 or v.min() >= h:  # bounding boxes apart (or touching)
+        return False
     image = np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]])
     hull = convex_hull_2d(uv)
     if len(hull) < 3:
@@ -253,19 +258,25 @@ def sample_traffic(scene, camera, rng: np.random.Generator, road_mask: np.ndarra
     _, _, y0, y1 = scene.region_bounds(camera)
     drafts = [_draft(traffic, lanes, road.lane_width, c, rng) for _ in range(n)]
     placements = rng.uniform(size=len(lanes))
-    kept: list[Vehicle] = []
+    candidates: list[Vehicle] = []
     for lane in range(len(lanes)):
         queue = [d for d in drafts if d is not None and d["lane"] == lane]
         if not queue:
             continue
         for d, y in zip(queue, _queue_positions(queue, y0, y1, float(placements[lane]))):
-            if not y0 <= y <= y1:
-                continue
-            vehicle = Vehicle(d["type"], np.array([d["x"], y, d["dims"][2] / 2]), d["dims"], d["yaw"], lane, d["direction"])
-            if road_mask is not None and not on_road(camera, vehicle, road_mask):
-                continue
-            if _fits(vehicle, kept) and in_view(camera, vehicle.vertices()):
-                kept.append(vehicle)
+            if y0 <= y <= y1:
+                candidates.append(Vehicle(d["type"], np.array([d["x"], y, d["dims"][2] / 2]), d["dims"], d["yaw"],
+                                          lane, d["direction"]))
+    if not candidates:
+        return []
+    vertices = box_vertices(np.array([v.center for v in candidates]), np.array([v.dims for v in candidates]),
+                            np.array([v.yaw for v in candidates]))                     # (N, 8, 3), one call for all
+    kept: list[Vehicle] = []
+    for vehicle, corners in zip(candidates, vertices):
+        if road_mask is not None and not on_road(camera, vehicle, road_mask):
+            continue
+        if _fits(vehicle, kept) and in_view(camera, corners):
+            kept.append(vehicle)
     return kept
 
 

@@ -68,6 +68,12 @@ class ScheduleSection:
     batch_size_frozen: int = field(default=16, metadata=spec(ge=1))
     batch_size: int = field(default=8, metadata=spec(ge=1))
     lr: float = field(default=1e-3, metadata=spec(gt=0))
+    lr_schedule: str = field(default="plateau", metadata=spec(
+        choices=("plateau", "cosine"),
+        doc="plateau: x plateau_factor after plateau_patience flat validation epochs (the paper); "
+            "cosine: linear warm-up over warmup_steps, then cosine decay, reaching min_lr after the last step"))
+    warmup_steps: int = field(default=0, metadata=spec(ge=0, doc="cosine only: steps of linear warm-up"))
+    min_lr: float = field(default=0.0, metadata=spec(ge=0, doc="cosine only: the lr the decay ends at"))
     weight_decay: float = field(default=0.0, metadata=spec(ge=0))
     plateau_patience: int = field(default=3, metadata=spec(ge=0))
     plateau_factor: float = field(default=0.1, metadata=spec(gt=0, lt=1))
@@ -77,6 +83,12 @@ class ScheduleSection:
     max_nonfinite_steps: int = field(default=10, metadata=spec(ge=1, doc="stop after this many non-finite losses in a row"))
     amp: bool = field(default=True, metadata=spec(doc="automatic mixed precision when CUDA is present"))
     channels_last: bool = True
+
+    def check(self):
+        if self.lr_schedule != "cosine" and (self.warmup_steps or self.min_lr):
+            raise ValueError("schedule.warmup_steps and schedule.min_lr apply to lr_schedule: cosine only")
+        if self.min_lr >= self.lr:
+            raise ValueError(f"schedule.min_lr {self.min_lr} must be below schedule.lr {self.lr}")
 
 
 @dataclass(frozen=True)

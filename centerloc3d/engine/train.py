@@ -127,12 +127,39 @@ class Trainer:
         self.criterion = CenterLoc3DLoss.from_config(cfg.loss)
         s = cfg.schedule
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
-        self.scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(self.optimizer, mode="min", factor=s.plateau_factor,
-                                                                    patience=s.plateau_patience)
+        self.scheduler = self._build_scheduler()
         self.amp = s.amp and self.device.type == "cuda"
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp)
         self.epoch, self.step, self.best, self.bad_epochs, self.nonfinite = 0, 0, math.inf, 0, 0
         self.writer = None
+
+    def _build_scheduler(self):
+        """ReduceLROnPlateau stepped per epoch (the paper), or warm-up + cosine stepped per optimiser step."""
+        s, sched = self.cfg.schedule, torch.optim.lr_scheduler
+        if s.lr_schedule == "plateau":
+            return sched.ReduceLROnPlateau(self.optimizer, mode="min", factor=s.plateau_factor, patience=s.plateau_patience)
+        total = sum(self._steps_in_epoch(e) for e in range(s.epochs))
+        warmup = min(s.warmup_steps, max(total - 1, 0))
+        cosine = sched.CosineAnnealingLR(self.optimizer, T_max=max(total - warmup, 1), eta_min=s.min_lr)
+        if not warmup:
+            return cosine
+        ramp = sched.LinearLR(self.optimizer, start_factor=1.0 / (warmup + 1), total_iters=warmup)
+        return sched.SequentialLR(self.optimizer, [ramp, cosine], milestones=[warmup])
+
+    def _epoch_plan(self, epoch: int) -> tuple[bool, int, list[int]]:
+        """``(backbone frozen, batch size, sample order of this rank)`` of ``epoch``."""
+        s = self.cfg.schedule
+        frozen = epoch < s.frozen_epochs
+        batch = s.batch_size_frozen if frozen else s.batch_size
+        order = epoch_order(self.train_ds, epoch, self.cfg.seed)
+        if s.steps_per_epoch:
+            order = order[: s.steps_per_epoch * batch * self.world]
+        return frozen, batch, order
+
+    def _steps_in_epoch(self, epoch: int) -> int:
+        _, batch, order = self._epoch_plan(epoch)
+        n = len(order[self.rank::self.world])
+        return n // batch if n >= batch else int(n > 0)  # the loader drops the last partial batch unless it is the only one
 
     # ------------------------------------------------------------------ state
     def load_weights(self, path) -> None:
@@ -187,13 +214,9 @@ class Trainer:
 
     def train_epoch(self) -> float:
         s = self.cfg.schedule
-        frozen = self.epoch < s.frozen_epochs
+        frozen, batch, order = self._epoch_plan(self.epoch)
         freeze_backbone(self.model, frozen)
-        batch = s.batch_size_frozen if frozen else s.batch_size
         _base(self.train_ds).set_epoch(self.epoch)
-        order = epoch_order(self.train_ds, self.epoch, self.cfg.seed)
-        if s.steps_per_epoch:
-            order = order[: s.steps_per_epoch * batch * self.world]
         loader = self._loader(self.train_ds, order, batch)
         total, count = 0.0, 0
         bar = tqdm(loader, desc=f"epoch {self.epoch + 1}/{s.epochs}{' (backbone frozen)' if frozen else ''}",
@@ -215,12 +238,15 @@ class Trainer:
             if s.grad_clip:
                 self.scaler.unscale_(self.optimizer)
                 torch.nn.utils.clip_grad_norm_(self.model.parameters(), s.grad_clip)
+            lr = self.optimizer.param_groups[0]["lr"]
             self.scaler.step(self.optimizer)
             self.scaler.update()
+            if s.lr_schedule == "cosine":
+                self.scheduler.step()
             value = float(loss.detach())
             total, count = total + value, count + 1
             record = {"epoch": self.epoch, "step": self.step, "loss": value, **{k: float(v) for k, v in parts.items()},
-                      "lr": self.optimizer.param_groups[0]["lr"]}
+                      "lr": lr}
             self._log(record)
             if self.writer is not None:
                 for k, v in record.items():
@@ -257,7 +283,8 @@ class Trainer:
             t0 = time.perf_counter()
             train_loss = self.train_epoch()
             val_loss = self.validate()
-            self.scheduler.step(val_loss)
+            if s.lr_schedule == "plateau":
+                self.scheduler.step(val_loss)
             improved = val_loss < self.best - 1e-9
             self.best = min(self.best, val_loss)
             self.bad_epochs = 0 if improved else self.bad_epochs + 1

@@ -71,8 +71,9 @@ def test_two_epochs_write_checkpoints_logs_and_tensorboard(make_config, tmp_path
     assert len(losses) == 4 and all(v == v for v in losses.values())  # 2 epochs x 2 steps, finite
 
 
-def test_a_killed_run_resumes_with_the_uninterrupted_losses(make_config, tmp_path):
-    config = make_config(epochs=4, lr=1e-3)
+@pytest.mark.parametrize("schedule", ["", ", lr_schedule: cosine, warmup_steps: 3"], ids=["plateau", "cosine"])
+def test_a_killed_run_resumes_with_the_uninterrupted_losses(make_config, tmp_path, schedule):
+    config = make_config(epochs=4, lr=1e-3, schedule=schedule)
     ref = tmp_path / "ref"
     train(load_train_config(config), ref, progress=False)
     out = tmp_path / "killed"
@@ -93,6 +94,36 @@ def test_a_killed_run_resumes_with_the_uninterrupted_losses(make_config, tmp_pat
     assert set(a) == set(b)
     after = [k for k in a if k[0] > done]
     assert after and all(a[k] == b[k] for k in after), [(k, a[k], b[k]) for k in after if a[k] != b[k]][:3]
+
+
+def step_lrs(run: Path) -> list[float]:
+    return [r["lr"] for r in map(json.loads, (run / "train_log.jsonl").read_text().splitlines()) if "loss" in r]
+
+
+def test_cosine_schedule_warms_up_linearly_then_follows_the_cosine(make_config, tmp_path):
+    import math
+
+    # 3 epochs x 2 steps: 2 warm-up steps from lr / 3, then a cosine over the 4 remaining steps
+    cfg = load_train_config(make_config(epochs=3, schedule=", lr_schedule: cosine, warmup_steps: 2, min_lr: 1.0e-5"))
+    train(cfg, tmp_path / "run", progress=False)
+    lr, low = 1e-3, 1e-5
+    expected = [lr / 3, lr * 2 / 3] + [low + (lr - low) * (1 + math.cos(math.pi * t / 4)) / 2 for t in range(4)]
+    assert step_lrs(tmp_path / "run") == pytest.approx(expected, rel=1e-9)
+
+
+def test_the_paper_schedule_keeps_the_lr_within_an_epoch(make_config, tmp_path):
+    train(load_train_config(make_config(epochs=2)), tmp_path / "run", progress=False)
+    assert step_lrs(tmp_path / "run") == [1e-3] * 4
+
+
+@pytest.mark.parametrize("extra,message", [
+    (", warmup_steps: 5", "lr_schedule: cosine only"),
+    (", lr_schedule: cosine, min_lr: 0.01", "must be below schedule.lr"),
+    (", lr_schedule: linear", "lr_schedule"),
+])
+def test_bad_schedules_are_refused(make_config, extra, message):
+    with pytest.raises(ConfigError, match=message):
+        load_train_config(make_config(schedule=extra))
 
 
 def test_a_second_run_into_the_same_folder_needs_resume(make_config, tmp_path):
