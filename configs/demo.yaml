@@ -1,9 +1,9 @@
 # The fast CPU config of `make demo`: ResNet-18 with a 128-channel FPN, 512x288 input (the 16:9 frames
-# resized, no padding), 4 epochs at a constant learning rate (about 17 minutes on a 2-core CPU; a warm-up
-# + cosine schedule over the same steps measured worse here: AP3D@0.5 0.12 against 0.29). The dimension
-# loss is weighted 1.0 instead of the paper's 0.1: with so few steps the 3D boxes' size is what limits the
-# 3D IoU. Evaluation keeps peaks down to 0.05: AP is computed over the ranked detections, a higher
-# threshold only cuts recall.
+# resized, no padding), 5 epochs at a constant learning rate (about 20 minutes on a 2-core CPU). A
+# warm-up + cosine schedule over 4 epochs measured worse here (AP3D@0.5 0.12 against 0.25 at a constant
+# rate). The dimension loss is weighted 1.0 instead of the paper's 0.1: with so few steps the 3D boxes'
+# size is what limits the 3D IoU. Evaluation keeps peaks down to 0.05: AP is computed over the ranked
+# detections, a higher threshold only cuts recall.
 # Data: synthetic frames of scenes demo_A and demo_pan0 written by scripts/demo.py.
 seed: 0
 data:
@@ -20,7 +20,7 @@ loss:
   weights: {size: 1.0}
 augment: {enabled: true, color_jitter: 0.2, hue: 3, flip: 0.5, perspective: 0.0}
 schedule:
-  epochs: 4
+  epochs: 5
   frozen_epochs: 0
   batch_size: 8
   lr: 1.0e-3

@@ -44,7 +44,7 @@ def main() -> None:
                 total = sum(t.values())
                 split = " ".join(f"{t[k]:6.0f}" for k in ("scene", "render", "labels", "effects", "encode", "write"))
                 non_render = 100 * (total - t["render"]) / total
-                print(f"{size[0]}x{size[1]:<5} {workers:>7} {r.written / r.seconds:9.2f} | {split}  (non-render {non_render:.0f} %) | {r.peak_rss_mb:.0f} MB")
+                print(f"{size[0]}x{size[1]:<5} {workers:>7} {r.written / r.seconds:9.2f} | {split}  (non-render {non_render:.1f} %) | {r.peak_rss_mb:.0f} MB")
 
 
 if __name__ == "__main__":

@@ -69,10 +69,13 @@ def main() -> int:
         (frames / jpg.name).write_bytes(jpg.read_bytes())
     sh(bindir / "centerloc3d", "predict", "--checkpoint", run / "best.pt", "--scene", ROOT / "scenes" / "demo_A.yaml",
        frames, "--out", OUT / "predict")
-    metrics = json.loads((OUT / "eval" / "metrics.json").read_text())["overall"]["all"]
+    overall = json.loads((OUT / "eval" / "metrics.json").read_text())["overall"]
+    metrics = overall["all"]
     ap = metrics["AP3D@0.5"]
-    print("\n== headline (held-out synthetic test set, all classes)")
+    print("\n== headline (held-out synthetic test set, mean over the classes)")
     print(f"   AP3D@0.5  {ap['11point']:.3f} (11-point)  {ap['all']:.3f} (all-point)   target >= {TARGETS['AP3D@0.5']}")
+    print("             per class (11-point): " + ", ".join(
+        f"{name} {c['AP3D@0.5']['11point']:.3f} ({c['n_gt']} vehicles)" for name, c in overall["classes"].items()))
     print(f"   AP3D@0.7  {metrics['AP3D@0.7']['11point']:.3f} (11-point)  {metrics['AP3D@0.7']['all']:.3f} (all-point)")
     print(f"   P_loc     {metrics['P_loc']:.4f}  (E_loc {metrics['E_loc']:.3f} m)   target >= {TARGETS['P_loc']}")
     print(f"   P_dim     {metrics['P_dim']:.4f}  (E_dim {metrics['E_dim']:.3f} m)")
