@@ -32,19 +32,30 @@ def truncation(hull: np.ndarray, image_size) -> float:
     return float(np.clip(1.0 - inside / area, 0.0, 1.0))
 
 
+def pixel_box(hull: np.ndarray, image_size) -> tuple[int, int, int, int]:
+    """``(x0, y0, x1, y1)``: the pixel columns ``x0 .. x1 - 1`` and rows ``y0 .. y1 - 1`` of the image that
+    can hold a pixel centre of the polygon ``hull (K, 2)`` (its bounding box, clipped to the image)."""
+    w, h = image_size
+    x0, y0 = np.clip(np.floor(hull.min(0)).astype(int), 0, [w - 1, h - 1])
+    x1, y1 = np.clip(np.ceil(hull.max(0)).astype(int) + 1, 1, [w, h])
+    return int(x0), int(y0), int(x1), int(y1)
+
+
+def _edges(hull: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Edge start points ``a``, end points ``b`` and the orientation sign of the polygon (+1 counter-clockwise)."""
+    b = np.roll(hull, -1, axis=0)
+    return hull, b, float(np.sign(np.sum(hull[:, 0] * b[:, 1] - b[:, 0] * hull[:, 1])) or 1.0)
+
+
 def rasterize(hull: np.ndarray, image_size) -> tuple[np.ndarray, tuple[int, int]]:
     """Pixels of a convex polygon inside the image: a boolean crop and its top-left ``(x0, y0)``.
 
     A pixel belongs to the polygon when its centre (integer coordinates, as
     in the camera model) is inside, the rule OpenGL rasterises with.
     """
-    w, h = image_size
-    x0, y0 = np.clip(np.floor(hull.min(0)).astype(int), 0, [w - 1, h - 1])
-    x1, y1 = np.clip(np.ceil(hull.max(0)).astype(int) + 1, 1, [w, h])
+    x0, y0, x1, y1 = pixel_box(hull, image_size)
     px, py = np.meshgrid(np.arange(x0, x1, dtype=np.float64), np.arange(y0, y1, dtype=np.float64))
-    a = hull
-    b = np.roll(hull, -1, axis=0)
-    orient = np.sign(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1])) or 1.0
+    a, b, orient = _edges(hull)
     inside = np.ones(px.shape, dtype=bool)
     for (ax, ay), (bx, by) in zip(a, b):
         inside &= orient * ((bx - ax) * (py - ay) - (by - ay) * (px - ax)) >= 0
@@ -58,12 +69,8 @@ def pixel_count(hull: np.ndarray, image_size) -> int:
     row of pixel centres ``y`` every edge bounds ``x`` from one side, so a row
     costs one bound per edge instead of one test per pixel.
     """
-    w, h = image_size
-    x0, y0 = np.clip(np.floor(hull.min(0)).astype(int), 0, [w - 1, h - 1])
-    x1, y1 = np.clip(np.ceil(hull.max(0)).astype(int) + 1, 1, [w, h])
-    a = hull
-    b = np.roll(hull, -1, axis=0)
-    orient = np.sign(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1])) or 1.0
+    x0, y0, x1, y1 = pixel_box(hull, image_size)
+    a, b, orient = _edges(hull)
     py = np.arange(y0, y1, dtype=np.float64)[:, None]                                    # (R, 1)
     # inside edge (a, b): orient * ((bx - ax) (py - ay) - (by - ay) (px - ax)) >= 0, i.e. slope * px + c >= 0
     slope = -orient * (b[:, 1] - a[:, 1])                                                 # (E,)
@@ -108,9 +115,8 @@ def label_vehicles(camera: CameraModel, vehicles, instances: np.ndarray | None, 
         trunc = truncation(hull, camera.image_size)
         if instances is not None:
             # vehicle k's pixels all lie inside its silhouette's bounding box
-            x0, y0 = np.clip(np.floor(hull.min(0)).astype(int), 0, None)
-            x1, y1 = np.ceil(hull.max(0)).astype(int) + 1
-            shown = np.count_nonzero(instances[y0:max(y1, y0), x0:max(x1, x0)] == k)
+            x0, y0, x1, y1 = pixel_box(hull, camera.image_size)
+            shown = np.count_nonzero(instances[y0:y1, x0:x1] == k)
             vis = float(min(shown / max(pixel_count(hull, camera.image_size), 1), 1.0))
         else:
             vis = 1.0

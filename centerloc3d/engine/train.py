@@ -146,19 +146,20 @@ class Trainer:
         ramp = sched.LinearLR(self.optimizer, start_factor=1.0 / (warmup + 1), total_iters=warmup)
         return sched.SequentialLR(self.optimizer, [ramp, cosine], milestones=[warmup])
 
-    def _epoch_plan(self, epoch: int) -> tuple[bool, int, list[int]]:
-        """``(backbone frozen, batch size, sample order of this rank)`` of ``epoch``."""
+    def _epoch_batch(self, epoch: int) -> tuple[bool, int]:
+        """``(backbone frozen, batch size)`` of ``epoch``."""
         s = self.cfg.schedule
         frozen = epoch < s.frozen_epochs
-        batch = s.batch_size_frozen if frozen else s.batch_size
-        order = epoch_order(self.train_ds, epoch, self.cfg.seed)
-        if s.steps_per_epoch:
-            order = order[: s.steps_per_epoch * batch * self.world]
-        return frozen, batch, order
+        return frozen, s.batch_size_frozen if frozen else s.batch_size
+
+    def _epoch_samples(self, batch: int) -> int:
+        """Samples of an epoch over all ranks: the training set (an epoch order is as long), capped by steps_per_epoch."""
+        n = len(self.train_ds)
+        return min(n, self.cfg.schedule.steps_per_epoch * batch * self.world) if self.cfg.schedule.steps_per_epoch else n
 
     def _steps_in_epoch(self, epoch: int) -> int:
-        _, batch, order = self._epoch_plan(epoch)
-        n = len(order[self.rank::self.world])
+        _, batch = self._epoch_batch(epoch)
+        n = len(range(self.rank, self._epoch_samples(batch), self.world))
         return n // batch if n >= batch else int(n > 0)  # the loader drops the last partial batch unless it is the only one
 
     # ------------------------------------------------------------------ state
@@ -214,9 +215,10 @@ class Trainer:
 
     def train_epoch(self) -> float:
         s = self.cfg.schedule
-        frozen, batch, order = self._epoch_plan(self.epoch)
+        frozen, batch = self._epoch_batch(self.epoch)
         freeze_backbone(self.model, frozen)
         _base(self.train_ds).set_epoch(self.epoch)
+        order = epoch_order(self.train_ds, self.epoch, self.cfg.seed)[: self._epoch_samples(batch)]
         loader = self._loader(self.train_ds, order, batch)
         total, count = 0.0, 0
         bar = tqdm(loader, desc=f"epoch {self.epoch + 1}/{s.epochs}{' (backbone frozen)' if frozen else ''}",
