@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 libosmesa6
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup system-deps test test-slow demo bench-simgen bench-model clean
+.PHONY: setup system-deps test test-slow demo bench-simgen bench-model bench-train clean
 
 setup: system-deps $(STAMP)
 
@@ -47,6 +47,9 @@ bench-simgen: setup
 
 bench-model: setup
 	$(PY) scripts/bench_model.py
+
+bench-train: setup
+	$(PY) scripts/bench_train.py
 
 clean:
 	rm -rf $(VENV) runs/demo .pytest_cache

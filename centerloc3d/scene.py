@@ -113,7 +113,6 @@ class TrafficSection:
     mix: dict[str, float] = field(default_factory=lambda: {"Car": 0.88, "Truck": 0.04, "Bus": 0.08},
                                   metadata=spec(ge=0, choices=VEHICLE_TYPES))
     style: str = field(default="box", metadata=spec(choices=("box", "shaped")))
-    visibility_threshold: float = field(default=0.1, metadata=spec(ge=0, le=1))
 
     def check(self):
         if sum(self.mix.values()) <= 0:

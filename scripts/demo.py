@@ -19,7 +19,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "runs" / "demo"
 SCENES = {"demo_A": 0, "demo_pan0": 1}  # scene -> seed of its training frames
-TRAIN_FRAMES, TEST_FRAMES = 400, 50
+TRAIN_FRAMES, TEST_FRAMES = 800, 50
 TARGETS = {"AP3D@0.5": 0.5, "P_loc": 0.95}
 
 

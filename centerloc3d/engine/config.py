@@ -69,9 +69,12 @@ class ScheduleSection:
     batch_size: int = field(default=8, metadata=spec(ge=1))
     lr: float = field(default=1e-3, metadata=spec(gt=0))
     lr_schedule: str = field(default="plateau", metadata=spec(
-        choices=("plateau", "cosine"),
+        choices=("plateau", "step", "cosine"),
         doc="plateau: x plateau_factor after plateau_patience flat validation epochs (the paper); "
+            "step: x step_factor after each epoch count in step_epochs; "
             "cosine: linear warm-up over warmup_steps, then cosine decay, reaching min_lr after the last step"))
+    step_epochs: tuple[int, ...] = field(default=(), metadata=spec(ge=1, doc="step only: epochs after which the lr drops"))
+    step_factor: float = field(default=0.1, metadata=spec(gt=0, lt=1, doc="step only: factor of each drop"))
     warmup_steps: int = field(default=0, metadata=spec(ge=0, doc="cosine only: steps of linear warm-up"))
     min_lr: float = field(default=0.0, metadata=spec(ge=0, doc="cosine only: the lr the decay ends at"))
     weight_decay: float = field(default=0.0, metadata=spec(ge=0))
@@ -81,12 +84,21 @@ class ScheduleSection:
     steps_per_epoch: int | None = field(default=None, metadata=spec(ge=1, doc="cap on steps per epoch (fast configs)"))
     grad_clip: float | None = field(default=None, metadata=spec(gt=0))
     max_nonfinite_steps: int = field(default=10, metadata=spec(ge=1, doc="stop after this many non-finite losses in a row"))
-    amp: bool = field(default=True, metadata=spec(doc="automatic mixed precision when CUDA is present"))
+    amp: bool = field(default=True, metadata=spec(doc="automatic mixed precision (float16) when CUDA is present"))
+    cpu_bf16: bool = field(default=False, metadata=spec(
+        doc="bfloat16 autocast when training on the CPU (about 2.5x faster on CPUs with AVX512-BF16 / AMX; "
+            "the losses are computed in float32)"))
     channels_last: bool = True
 
     def check(self):
         if self.lr_schedule != "cosine" and (self.warmup_steps or self.min_lr):
             raise ValueError("schedule.warmup_steps and schedule.min_lr apply to lr_schedule: cosine only")
+        if self.lr_schedule != "step" and self.step_epochs:
+            raise ValueError("schedule.step_epochs applies to lr_schedule: step only")
+        if self.lr_schedule == "step" and (not self.step_epochs or list(self.step_epochs) != sorted(set(self.step_epochs))
+                                           or self.step_epochs[-1] >= self.epochs):
+            raise ValueError(f"schedule.step_epochs must be increasing epoch counts below schedule.epochs "
+                             f"({self.epochs}), got {list(self.step_epochs)}")
         if self.min_lr >= self.lr:
             raise ValueError(f"schedule.min_lr {self.min_lr} must be below schedule.lr {self.lr}")
 

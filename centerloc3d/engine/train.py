@@ -128,16 +128,20 @@ class Trainer:
         s = cfg.schedule
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
         self.scheduler = self._build_scheduler()
-        self.amp = s.amp and self.device.type == "cuda"
-        self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp)
+        cuda = self.device.type == "cuda"
+        self.amp = s.amp if cuda else s.cpu_bf16
+        self.amp_dtype = torch.float16 if cuda else torch.bfloat16
+        self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp and cuda)
         self.epoch, self.step, self.best, self.bad_epochs, self.nonfinite = 0, 0, math.inf, 0, 0
         self.writer = None
 
     def _build_scheduler(self):
-        """ReduceLROnPlateau stepped per epoch (the paper), or warm-up + cosine stepped per optimiser step."""
+        """ReduceLROnPlateau (the paper) or step drops, stepped per epoch; warm-up + cosine stepped per optimiser step."""
         s, sched = self.cfg.schedule, torch.optim.lr_scheduler
         if s.lr_schedule == "plateau":
             return sched.ReduceLROnPlateau(self.optimizer, mode="min", factor=s.plateau_factor, patience=s.plateau_patience)
+        if s.lr_schedule == "step":
+            return sched.MultiStepLR(self.optimizer, milestones=list(s.step_epochs), gamma=s.step_factor)
         total = sum(self._steps_in_epoch(e) for e in range(s.epochs))
         warmup = min(s.warmup_steps, max(total - 1, 0))
         cosine = sched.CosineAnnealingLR(self.optimizer, T_max=max(total - warmup, 1), eta_min=s.min_lr)
@@ -206,7 +210,7 @@ class Trainer:
     def _losses(self, images, targets):
         images = images.to(self.device, non_blocking=True).to(memory_format=self.memory_format)
         targets = _to(targets, self.device)
-        with torch.autocast(device_type=self.device.type, dtype=torch.float16, enabled=self.amp):
+        with torch.autocast(device_type=self.device.type, dtype=self.amp_dtype, enabled=self.amp):
             outputs = self.net(images)
         outputs = {k: v.float() for k, v in outputs.items()}
         targets["P"] = targets["P"].to(torch.float32)
@@ -287,6 +291,8 @@ class Trainer:
             val_loss = self.validate()
             if s.lr_schedule == "plateau":
                 self.scheduler.step(val_loss)
+            elif s.lr_schedule == "step":
+                self.scheduler.step()
             improved = val_loss < self.best - 1e-9
             self.best = min(self.best, val_loss)
             self.bad_epochs = 0 if improved else self.bad_epochs + 1

@@ -71,7 +71,9 @@ def test_two_epochs_write_checkpoints_logs_and_tensorboard(make_config, tmp_path
     assert len(losses) == 4 and all(v == v for v in losses.values())  # 2 epochs x 2 steps, finite
 
 
-@pytest.mark.parametrize("schedule", ["", ", lr_schedule: cosine, warmup_steps: 3"], ids=["plateau", "cosine"])
+@pytest.mark.parametrize("schedule", ["", ", lr_schedule: cosine, warmup_steps: 3",
+                                      ", lr_schedule: step, step_epochs: [2], cpu_bf16: true"],
+                         ids=["plateau", "cosine", "step-bf16"])
 def test_a_killed_run_resumes_with_the_uninterrupted_losses(make_config, tmp_path, schedule):
     config = make_config(epochs=4, lr=1e-3, schedule=schedule)
     ref = tmp_path / "ref"
@@ -111,6 +113,22 @@ def test_cosine_schedule_warms_up_linearly_then_follows_the_cosine(make_config, 
     assert step_lrs(tmp_path / "run") == pytest.approx(expected, rel=1e-9)
 
 
+def test_step_schedule_drops_the_lr_after_the_listed_epochs(make_config, tmp_path):
+    cfg = load_train_config(make_config(epochs=3, schedule=", lr_schedule: step, step_epochs: [1, 2], step_factor: 0.5"))
+    train(cfg, tmp_path / "run", progress=False)
+    assert step_lrs(tmp_path / "run") == pytest.approx([1e-3, 1e-3, 5e-4, 5e-4, 2.5e-4, 2.5e-4], rel=1e-12)
+
+
+def test_cpu_bf16_autocast_changes_the_arithmetic_but_not_the_loss(make_config, tmp_path):
+    # the first step's loss is computed before any update, from the same initial weights and batch
+    first = {}
+    for name, extra in (("fp32", ""), ("bf16", ", cpu_bf16: true")):
+        train(load_train_config(make_config(epochs=1, schedule=extra)), tmp_path / name, progress=False)
+        first[name] = step_losses(tmp_path / name)[(0, 0)]
+    assert first["bf16"] != first["fp32"], "bfloat16 autocast was not applied"
+    assert first["bf16"] == pytest.approx(first["fp32"], rel=0.05)
+
+
 def test_the_paper_schedule_keeps_the_lr_within_an_epoch(make_config, tmp_path):
     train(load_train_config(make_config(epochs=2)), tmp_path / "run", progress=False)
     assert step_lrs(tmp_path / "run") == [1e-3] * 4
@@ -120,6 +138,10 @@ def test_the_paper_schedule_keeps_the_lr_within_an_epoch(make_config, tmp_path):
     (", warmup_steps: 5", "lr_schedule: cosine only"),
     (", lr_schedule: cosine, min_lr: 0.01", "must be below schedule.lr"),
     (", lr_schedule: linear", "lr_schedule"),
+    (", step_epochs: [1]", "lr_schedule: step only"),
+    (", lr_schedule: step", "step_epochs must be increasing"),
+    (", lr_schedule: step, step_epochs: [1, 1]", "step_epochs must be increasing"),
+    (", lr_schedule: step, step_epochs: [2]", "below schedule.epochs"),
 ])
 def test_bad_schedules_are_refused(make_config, extra, message):
     with pytest.raises(ConfigError, match=message):
