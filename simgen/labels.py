@@ -13,8 +13,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from centerloc3d.geometry import CameraModel, box_2d, box_vertices, perspective_from_center, project_points
+from centerloc3d.geometry import CameraModel, box_2d, perspective_from_center, project_points
 from centerloc3d.io.svld3d import ObjectLabel
+
+from .traffic import vehicle_vertices
 
 def silhouette(vertices2d: np.ndarray) -> np.ndarray:
     """Convex hull ``(K, 2)`` (float, px) of projected vertices ``(8, 2)``."""
@@ -105,9 +107,7 @@ def label_vehicles(camera: CameraModel, vehicles, instances: np.ndarray | None, 
     if not len(vehicles):
         return labels
     persp = perspective_from_center(np.array([veh.center for veh in vehicles], dtype=np.float64))
-    v3s = box_vertices(np.array([veh.center for veh in vehicles], dtype=np.float64),
-                       np.array([veh.dims for veh in vehicles], dtype=np.float64),
-                       np.array([veh.yaw for veh in vehicles], dtype=np.float64), persp)         # (N, 8, 3)
+    v3s = vehicle_vertices(vehicles, persp)                                                    # (N, 8, 3)
     v2s = project_points(camera.P, v3s.reshape(-1, 3)).reshape(-1, 8, 2)                       # (N, 8, 2)
     boxes = np.round(box_2d(v2s, camera.image_size), digits)                                   # (N, 4)
     for k, (veh, v3, v2) in enumerate(zip(vehicles, v3s, v2s), 1):

@@ -100,6 +100,16 @@ class Vehicle:
         return footprint(self.center[:2], self.dims[0], self.dims[1], self.yaw)
 
 
+def vehicle_vertices(vehicles, perspective=None) -> np.ndarray:
+    """``(N, 8, 3)`` box vertices (m) of ``N`` vehicles in the official order, in one call
+    (:func:`centerloc3d.geometry.box_vertices`; ``perspective`` None: from each centre)."""
+    if not len(vehicles):
+        return np.zeros((0, 8, 3))
+    return box_vertices(np.array([v.center for v in vehicles], dtype=np.float64),
+                        np.array([v.dims for v in vehicles], dtype=np.float64),
+                        np.array([v.yaw for v in vehicles], dtype=np.float64), perspective)
+
+
 def footprint(center_xy, length: float, width: float, yaw: float) -> np.ndarray:
     """``(4, 2)`` corners (m) of a ``length x width`` rectangle at ``center_xy (2,)`` heading ``yaw`` (rad)."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -269,10 +279,8 @@ def sample_traffic(scene, camera, rng: np.random.Generator, road_mask: np.ndarra
                                           lane, d["direction"]))
     if not candidates:
         return []
-    vertices = box_vertices(np.array([v.center for v in candidates]), np.array([v.dims for v in candidates]),
-                            np.array([v.yaw for v in candidates]))                     # (N, 8, 3), one call for all
     kept: list[Vehicle] = []
-    for vehicle, corners in zip(candidates, vertices):
+    for vehicle, corners in zip(candidates, vehicle_vertices(candidates)):
         if road_mask is not None and not on_road(camera, vehicle, road_mask):
             continue
         if _fits(vehicle, kept) and in_view(camera, corners):

@@ -207,7 +207,8 @@ class Trainer:
         with open(self.out / "train_log.jsonl", "a", encoding="utf-8") as fh:
             fh.write(json.dumps(record) + "\n")
 
-    def _losses(self, images, targets):
+    def losses(self, images, targets):
+        """``(total loss, {component: loss})`` of a collated batch, the forward under the configured autocast."""
         images = images.to(self.device, non_blocking=True).to(memory_format=self.memory_format)
         targets = _to(targets, self.device)
         with torch.autocast(device_type=self.device.type, dtype=self.amp_dtype, enabled=self.amp):
@@ -216,6 +217,33 @@ class Trainer:
         targets["P"] = targets["P"].to(torch.float32)
         targets["input_size"] = torch.tensor(self.cfg.data.input_size, dtype=torch.float32, device=self.device)
         return self.criterion(outputs, targets)
+
+    def optimise(self, loss: torch.Tensor) -> float:
+        """One optimiser step on a finite ``loss`` (backward, optional clipping, Adam, per-step lr schedule).
+
+        Returns the learning rate the step used.
+        """
+        self.optimizer.zero_grad(set_to_none=True)
+        self.scaler.scale(loss).backward()
+        if self.cfg.schedule.grad_clip:
+            self.scaler.unscale_(self.optimizer)
+            torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.schedule.grad_clip)
+        lr = self.optimizer.param_groups[0]["lr"]
+        self.scaler.step(self.optimizer)
+        self.scaler.update()
+        self._advance_lr()
+        return lr
+
+    def _advance_lr(self, val_loss: float | None = None) -> None:
+        """Step the lr schedule: after each optimiser step (``val_loss`` None: cosine) or after each epoch
+        (with its validation loss: plateau and step)."""
+        per_step = self.cfg.schedule.lr_schedule == "cosine"
+        if per_step != (val_loss is None):
+            return
+        if self.cfg.schedule.lr_schedule == "plateau":
+            self.scheduler.step(val_loss)
+        else:
+            self.scheduler.step()
 
     def train_epoch(self) -> float:
         s = self.cfg.schedule
@@ -228,7 +256,7 @@ class Trainer:
         bar = tqdm(loader, desc=f"epoch {self.epoch + 1}/{s.epochs}{' (backbone frozen)' if frozen else ''}",
                    disable=not self.progress, dynamic_ncols=True, leave=False)
         for images, targets, _ in bar:
-            loss, parts = self._losses(images, targets)
+            loss, parts = self.losses(images, targets)
             if not torch.isfinite(loss):
                 self.nonfinite += 1
                 self._log({"epoch": self.epoch, "step": self.step, "nonfinite": True})
@@ -239,16 +267,7 @@ class Trainer:
                 self.optimizer.zero_grad(set_to_none=True)
                 continue
             self.nonfinite = 0
-            self.optimizer.zero_grad(set_to_none=True)
-            self.scaler.scale(loss).backward()
-            if s.grad_clip:
-                self.scaler.unscale_(self.optimizer)
-                torch.nn.utils.clip_grad_norm_(self.model.parameters(), s.grad_clip)
-            lr = self.optimizer.param_groups[0]["lr"]
-            self.scaler.step(self.optimizer)
-            self.scaler.update()
-            if s.lr_schedule == "cosine":
-                self.scheduler.step()
+            lr = self.optimise(loss)
             value = float(loss.detach())
             total, count = total + value, count + 1
             record = {"epoch": self.epoch, "step": self.step, "loss": value, **{k: float(v) for k, v in parts.items()},
@@ -268,7 +287,7 @@ class Trainer:
         loader = self._loader(self.val_ds, list(range(len(self.val_ds))), self.cfg.schedule.batch_size)
         total, n = 0.0, 0
         for images, targets, _ in loader:
-            loss, _ = self._losses(images, targets)
+            loss, _ = self.losses(images, targets)
             total, n = total + float(loss) * len(images), n + len(images)
         self.net.train()
         return total / max(n, 1)
@@ -289,10 +308,7 @@ class Trainer:
             t0 = time.perf_counter()
             train_loss = self.train_epoch()
             val_loss = self.validate()
-            if s.lr_schedule == "plateau":
-                self.scheduler.step(val_loss)
-            elif s.lr_schedule == "step":
-                self.scheduler.step()
+            self._advance_lr(val_loss)
             improved = val_loss < self.best - 1e-9
             self.best = min(self.best, val_loss)
             self.bad_epochs = 0 if improved else self.bad_epochs + 1

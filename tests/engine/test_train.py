@@ -75,21 +75,25 @@ def test_two_epochs_write_checkpoints_logs_and_tensorboard(make_config, tmp_path
                                       ", lr_schedule: step, step_epochs: [2], cpu_bf16: true"],
                          ids=["plateau", "cosine", "step-bf16"])
 def test_a_killed_run_resumes_with_the_uninterrupted_losses(make_config, tmp_path, schedule):
-    config = make_config(epochs=4, lr=1e-3, schedule=schedule)
+    epochs = 6
+    config = make_config(epochs=epochs, lr=1e-3, schedule=schedule)
     ref = tmp_path / "ref"
     train(load_train_config(config), ref, progress=False)
     out = tmp_path / "killed"
     cmd = [str(EXE), "train", "--config", str(config), "--out", str(out), "--quiet"]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def epochs_logged() -> int:  # cheap to poll; epoch e + 1's record is written after epoch e's checkpoint
+        log = out / "train_log.jsonl"
+        return sum('"val_loss"' in line for line in log.read_text().splitlines()) if log.exists() else 0
+
     deadline = time.time() + 300
-    while time.time() < deadline:
-        if (out / "last.pt").exists() and load_checkpoint(out / "last.pt")["epoch"] >= 1:
-            break
-        time.sleep(0.05)
+    while time.time() < deadline and epochs_logged() < 3:  # so last.pt holds epoch >= 1
+        time.sleep(0.02)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     done = load_checkpoint(out / "last.pt")["epoch"]
-    assert 1 <= done < 3, "the run should be killed part-way"
+    assert 1 <= done < epochs - 1, "the run should be killed part-way"
     r = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     a, b = step_losses(ref), step_losses(out)
