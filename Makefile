@@ -1,7 +1,7 @@
 # Reference tool for monocular 3D vehicle localisation from roadside cameras.
 #   make setup   .venv with every dependency (idempotent, quick when nothing changed)
 #   make test    setup + the test suite
-#   make demo    setup + the main job
+#   make demo    setup + the main job (DEMO_ARGS="--cpu-bf16 false": float32 on any CPU; --help for more)
 SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 libosmesa6
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup system-deps test test-slow demo bench-simgen bench-model bench-train clean
+.PHONY: setup system-deps test demo bench-simgen bench-model bench-train bench-calib-sweep clean
 
 setup: system-deps $(STAMP)
 
@@ -36,11 +36,8 @@ $(STAMP): pyproject.toml Makefile
 test: setup
 	$(PY) -m pytest
 
-test-slow: setup
-	$(PY) -m pytest -m slow
-
 demo: setup
-	$(PY) scripts/demo.py
+	$(PY) scripts/demo.py $(DEMO_ARGS)
 
 bench-simgen: setup
 	$(PY) scripts/bench_simgen.py
@@ -50,6 +47,9 @@ bench-model: setup
 
 bench-train: setup
 	$(PY) scripts/bench_train.py
+
+bench-calib-sweep: setup
+	$(PY) scripts/calib_perturbation_sweep.py
 
 clean:
 	rm -rf $(VENV) runs/demo .pytest_cache

@@ -21,7 +21,7 @@ class ConfigError(ValueError):
     """A config value is wrong; the message is one line naming the file and the key."""
 
     def __init__(self, path, key: str, message: str):
-        self.path, self.key = str(path), key
+        self.path, self.key, self.message = str(path), key, message
         super().__init__(f"{path}: '{key}': {message}")
 
 
@@ -107,6 +107,10 @@ def _convert(tp, value, path, key, meta):
                 return _convert(a, value, path, key, meta)
             except ConfigError as exc:
                 errors.append(exc)
+        if len(errors) > 1 and all(e.key == key and e.message.startswith("must be ") for e in errors):
+            # several alternatives (``bool | str``): one message naming them all
+            options = " or ".join(e.message[len("must be "):].rsplit(", got ", 1)[0] for e in errors)
+            raise ConfigError(path, key, f"must be {options}, got {value!r}")
         raise errors[-1]
     if dataclasses.is_dataclass(tp) and tp is not Range:
         return build(tp, value, path, key)
@@ -144,10 +148,12 @@ def _convert(tp, value, path, key, meta):
             raise ConfigError(path, key, f"must be true or false, got {value!r}")
         return value
     if tp is str:
+        choices = meta.get("choices")
+        if choices and (not isinstance(value, str) or value not in choices):
+            text = choices[0] if len(choices) == 1 else f"one of {', '.join(choices)}"
+            raise ConfigError(path, key, f"must be {text}, got {value!r}")
         if not isinstance(value, str):
             raise ConfigError(path, key, f"must be a string, got {value!r}")
-        if meta.get("choices") and value not in meta["choices"]:
-            raise ConfigError(path, key, f"must be one of {', '.join(meta['choices'])}, got {value!r}")
         return value
     if tp is typing.Any:
         return value

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .geometry import backproject_points, box_2d, box_vertices, perspective_from_center
+from .geometry import backproject_points, box_2d, box_vertices, perspective_from_center, projected_center
 from .io.svld3d import Annotation, ObjectLabel
 from .losses.regression import gather_feature
 
@@ -134,7 +134,7 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
     return [Detections(**{name: a[i][keep[i]] for name, a in arrays.items()}, class_names=names) for i in range(b)]
 
 
-def detections_to_annotation(det: Detections, image_filename: str, calibfile: str, image_size) -> Annotation:
+def detections_to_annotation(det: Detections, image_filename: str, calibfile: str, image_size, P=None) -> Annotation:
     """An SVLD-3D :class:`~centerloc3d.io.svld3d.Annotation` of the detections of one image.
 
     Write it with :func:`centerloc3d.io.svld3d.write_annotation` to open the
@@ -143,13 +143,18 @@ def detections_to_annotation(det: Detections, image_filename: str, calibfile: st
     ``perspective`` from the sign of the 3D centre's x
     (:func:`~centerloc3d.geometry.perspective_from_center`), ``vertex3d`` =
     :func:`~centerloc3d.geometry.box_vertices` of the 3D centre and dimensions
-    (yaw 0), ``veh_loc_2d`` = the decoded centroid, extra tag ``score``.
+    (yaw 0), ``veh_loc_2d`` = the projection of that box's centre
+    (:func:`~centerloc3d.geometry.projected_center`, as in the official labels),
+    extra tag ``score``. The decoded centroid is that point already (the
+    centre is its back-projection at z = h / 2), so without ``P`` it is
+    written as decoded; with ``P`` it is recomputed through the camera.
 
     Args:
         det: detections of the image (original pixels).
         image_filename: recorded ``filename`` string.
         calibfile: recorded ``calibfile`` string.
         image_size: ``(width, height)`` or ``(width, height, depth)`` of the original image.
+        P: ``(3, 4)`` matrix (or camera) of the original image, or None.
     """
     size = tuple(int(s) for s in image_size)
     if len(size) == 2:
@@ -161,9 +166,10 @@ def detections_to_annotation(det: Detections, image_filename: str, calibfile: st
         perspective = perspective_from_center(det.center3d)
         vertex3d = box_vertices(det.center3d, det.dims, 0.0, perspective)
         bbox = box_2d(det.vertex2d)
+        centre2d = det.centroid2d if P is None else projected_center(P, vertex3d)
         for i in range(len(det)):
             objects.append(ObjectLabel(
                 type=det.class_names[int(det.cls[i])], bbox2d=bbox[i], vertex2d=det.vertex2d[i].copy(),
                 dims=det.dims[i].copy(), perspective=str(perspective[i]), base_point=det.vertex2d[i, 1].copy(),
-                vertex3d=vertex3d[i], centroid2d=det.centroid2d[i].copy(), extra={"score": repr(float(det.score[i]))}))
+                vertex3d=vertex3d[i], centroid2d=centre2d[i].copy(), extra={"score": repr(float(det.score[i]))}))
     return Annotation(filename=image_filename, calibfile=calibfile, size=size, objects=objects)

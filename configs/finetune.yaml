@@ -1,10 +1,12 @@
 # Fine-tuning on real (or mixed) frames from a synthetic pretraining:
 #   centerloc3d train --config configs/finetune.yaml --init-from runs/pretrain/best.pt --out runs/finetune
-# Mixed sampling: each source is drawn in proportion to its weight.
+# Mixed sampling: each source is drawn in proportion to its weight. Validation uses frames that are in no
+# training source: the real val split (the real training frames are the train split, not trainval, which
+# holds val) and nothing synthetic; the test split is left for one final `centerloc3d eval`.
 seed: 0
 data:
   train:
-    - {root: data/svld3d/DATA2021, split: trainval, weight: 3.0}    # real frames
+    - {root: data/svld3d/DATA2021, split: train, weight: 3.0}       # real frames (not val, not test)
     - {root: data/synthetic, split: train, weight: 1.0}              # keep some synthetic frames
   val:
     - {root: data/svld3d/DATA2021, split: val}

@@ -1,8 +1,9 @@
 """CPU benchmark of the CenterLoc3D network at 512x512, batch 1 (``make bench-model``).
 
-Prints parameters and multiply-accumulates next to the paper's (34.95 M,
-28.61 G), then per-image milliseconds of backbone / neck (FPN + fusion) /
-heads / whole forward for eager fp32, channels_last and torch.compile
+Prints the per-part table of parameters and multiply-accumulates (backbone,
+FPN, fusion, heads, total; the total also without transposed convolutions)
+next to the paper's (34.95 M, 28.61 G), then per-image milliseconds of
+backbone / neck (FPN + fusion) / heads / whole forward for eager fp32, channels_last and torch.compile
 (inductor on channels_last, with freezing; failures are caught and printed),
 the process's peak resident memory after each variant, and the time of
 ``centerloc3d.decode.decode`` (peaks, K = 100, and 3D localisation) when that
@@ -11,6 +12,7 @@ module is available.
 Each part is timed on its own under ``torch.no_grad()`` with its real input
 (2 warm-up runs, then 5 timed; median and min reported). Run it once: on a
 shared 2-core machine it takes about 1-3 minutes, most of it compiling.
+``--table-only`` prints the size table alone (a few seconds, no timing).
 """
 from __future__ import annotations
 
@@ -29,10 +31,32 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
-from centerloc3d.model import CenterLoc3D, count_macs, count_parameters  # noqa: E402
+from centerloc3d.model import CenterLoc3D, count_macs, count_macs_by_part, count_parameters  # noqa: E402
 
 PAPER_PARAMS_M = 34.95
 PAPER_GMACS = 28.61
+#: (submodule of CenterLoc3D, label) in the README's "Network" table
+SIZE_PARTS = (("backbone", "backbone (no fc)"), ("fpn", "FPN P3-P7"),
+              ("fusion", "upsampling + fusion"), ("heads", "heads"))
+
+
+def size_table(model: nn.Module, size: int) -> str:
+    """Parameters (:func:`count_parameters` of each submodule) and MACs per part, then the totals."""
+    macs = count_macs_by_part(model, (size, size), parts=tuple(p for p, _ in SIZE_PARTS))
+    macs_nodeconv = count_macs(model, (size, size), exclude=(nn.ConvTranspose2d,))
+    params = count_parameters(model)
+    total = sum(macs.values())
+    lines = [f"{'part':<28}{'parameters':>14}{'MACs':>12}"]
+    for part, label in SIZE_PARTS:
+        lines.append(f"{label:<28}{count_parameters(getattr(model, part)) / 1e6:>12.3f} M{macs[part] / 1e9:>10.3f} G")
+    if "other" in macs:
+        lines.append(f"{'(outside the parts)':<28}{'':>14}{macs['other'] / 1e9:>10.3f} G")
+    lines.append(f"{'total':<28}{params / 1e6:>12.3f} M{total / 1e9:>10.3f} G"
+                 f"   (paper {PAPER_PARAMS_M} M {100 * (params / 1e6 / PAPER_PARAMS_M - 1):+.2f} %, "
+                 f"{PAPER_GMACS} G {100 * (total / 1e9 / PAPER_GMACS - 1):+.1f} %)")
+    lines.append(f"{'total w/o transposed convs':<28}{'':>14}{macs_nodeconv / 1e9:>10.3f} G"
+                 f"   (as torchstat counts: paper {100 * (macs_nodeconv / 1e9 / PAPER_GMACS - 1):+.1f} %)")
+    return "\n".join(lines)
 
 
 def peak_rss_mb() -> float:
@@ -116,23 +140,22 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--backbone", default="resnet50")
+    ap.add_argument("--upsample", default="deconv", choices=("deconv", "bilinear"), help="CenterLoc3D(upsample=...)")
     ap.add_argument("--warmup", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-compile", action="store_true")
     ap.add_argument("--verbose", action="store_true", help="print tracebacks of failures")
+    ap.add_argument("--table-only", action="store_true",
+                    help="print the per-part parameter / MAC table and exit (no timing)")
     args = ap.parse_args(argv)
 
     torch.manual_seed(0)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs; "
-          f"{args.backbone} at {args.size}x{args.size}, batch 1, fp32")
-    model = CenterLoc3D(backbone=args.backbone).eval()
-    params = count_parameters(model)
-    macs = count_macs(model, (args.size, args.size))
-    macs_nodeconv = count_macs(model, (args.size, args.size), exclude=(nn.ConvTranspose2d,))
-    print(f"parameters: {params / 1e6:.3f} M   (paper {PAPER_PARAMS_M} M, {100 * (params / 1e6 / PAPER_PARAMS_M - 1):+.1f} %)")
-    print(f"MACs:       {macs / 1e9:.3f} G   (paper {PAPER_GMACS} G, {100 * (macs / 1e9 / PAPER_GMACS - 1):+.1f} %)")
-    print(f"MACs without ConvTranspose2d (as torchstat counts): {macs_nodeconv / 1e9:.3f} G "
-          f"({100 * (macs_nodeconv / 1e9 / PAPER_GMACS - 1):+.1f} %)")
+          f"{args.backbone} ({args.upsample} upsampling) at {args.size}x{args.size}, batch 1, fp32")
+    model = CenterLoc3D(backbone=args.backbone, upsample=args.upsample).eval()
+    print(size_table(model, args.size))
+    if args.table_only:
+        return 0
     print(f"peak RSS after building: {peak_rss_mb():.0f} MB")
 
     x = torch.randn(1, 3, args.size, args.size)
@@ -160,7 +183,7 @@ def main(argv=None) -> int:
         if "setup_s" in row:
             line += f"{row['setup_s']:>7.1f} s"
         print(line)
-    print("(median of 5 after 2 warm-ups; 'total' is one call of the whole network; "
+    print(f"(median of {args.repeat} after {args.warmup} warm-ups; 'total' is one call of the whole network; "
           "peak RSS is the process's peak so far; setup includes compilation)")
     for row in rows:
         if "error" not in row:

@@ -2,8 +2,10 @@
 
 One step is the trainer's own (``Trainer.losses`` then ``Trainer.optimise``:
 forward, the full CenterLoc3D loss, backward, Adam) for configs/demo.yaml
-(ResNet-18, 128-channel FPN, 512x288 input, batch 8, channels_last) with
-``schedule.cpu_bf16`` off and on. The batch is made of frames rendered by
+(its backbone, FPN, input size and batch, channels_last) with
+``schedule.cpu_bf16`` forced off and on (``false`` / ``true``, whatever ``auto``
+would choose here; the timing is ``centerloc3d.engine.machine_info.time_training_step``,
+which ``centerloc3d info --config`` uses too). The batch is made of frames rendered by
 simgen for the scene demo_A, so the loss sees real targets. Reports the
 median and min of the timed steps and the bfloat16 speed-up. Data loading is
 not included (the trainer overlaps it with the step in its worker processes).
@@ -11,11 +13,9 @@ not included (the trainer overlaps it with the step in its worker processes).
 from __future__ import annotations
 
 import argparse
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,6 +33,7 @@ def main(argv=None) -> int:
 
     from centerloc3d.data.dataset import collate
     from centerloc3d.engine.config import load_train_config
+    from centerloc3d.engine.machine_info import time_training_step
     from centerloc3d.engine.train import Trainer
 
     results = {}
@@ -52,21 +53,9 @@ def main(argv=None) -> int:
                 print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, CPU capability "
                       f"{torch.backends.cpu.get_cpu_capability()}; {cfg.model.get('backbone')}, "
                       f"input {cfg.data.input_size[0]}x{cfg.data.input_size[1]}, batch {batch} ({Path(args.config).name})")
-
-            def step() -> float:
-                loss, _ = trainer.losses(images, dict(targets))
-                trainer.optimise(loss)
-                return float(loss.detach())
-
-            for _ in range(args.warmup):
-                step()
-            seconds, losses = [], []
-            for _ in range(args.repeat):
-                t0 = time.perf_counter()
-                losses.append(step())
-                seconds.append(time.perf_counter() - t0)
-            results[name] = statistics.median(seconds)
-            print(f"{name:>18}: median {results[name]:.3f} s, min {min(seconds):.3f} s per step "
+            timing = time_training_step(trainer, images, targets, warmup=args.warmup, repeat=args.repeat)
+            results[name], losses = timing["median"], timing["losses"]
+            print(f"{name:>18}: median {results[name]:.3f} s, min {timing['min']:.3f} s per step "
                   f"({batch / results[name]:.1f} images/s); losses {losses[0]:.3f} -> {losses[-1]:.3f}")
     print(f"bfloat16 speed-up: {results['float32'] / results['bfloat16 autocast']:.2f}x")
     return 0

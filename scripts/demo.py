@@ -1,15 +1,20 @@
-"""The main job, end to end on a CPU: calibrate, generate, train, evaluate, predict. Everything goes to runs/demo/.
+"""The main job, end to end on a CPU: calibrate, generate, train, validate, test, predict. Output: runs/demo/.
 
-1. VWL calibration of the demo cameras from their own lane lines (exact, pan 0 included).
-2. Synthetic frames of two scenes (scene A's view and the pan-0 edge case) with simgen: a training set
-   (train/val splits) and a held-out test set rendered with other seeds.
+0. What this machine offers and what configs/demo.yaml will do on it (`centerloc3d info`).
+1. Calibration of each demo camera by VWL from its own lane lines (two lane-dividing lines 3.5 m apart
+   and one dash period of 12 m, read off the rendered markings' geometry), written as the official
+   calibration XML; that file is the camera the frames are generated with (`camera.calib_file`).
+2. Synthetic frames of two scenes (scene A's view and the pan-0 edge case, at the network's input size
+   384x224): a training set (train / val splits) and a held-out test set rendered with other seeds.
 3. Validation of the datasets (`simgen check`).
-4. Training of configs/demo.yaml (resumed when run again).
-5. Evaluation on the held-out test set with the paper's metrics.
-6. Prediction on a few test frames (SVLD-3D XML, annotated images, BEV, JSON lines).
+4. Training of configs/demo.yaml (resumed when run again); the configuration was chosen on the val split.
+5. Metrics on the val split (what the configuration was chosen on), then ONCE on the held-out test set.
+6. Prediction on a few test frames, and on the real frames of scene A's camera in ../shared/reference
+   (when present), so the synthetic-to-real gap can be seen.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -18,9 +23,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "runs" / "demo"
-SCENES = {"demo_A": 0, "demo_pan0": 1}  # scene -> seed of its training frames
-TRAIN_FRAMES, TEST_FRAMES = 800, 50
+CONFIG = ROOT / "configs" / "demo.yaml"
+SCENES = {"demo_A": 0, "demo_pan0": 1}  # scene -> seed of its training frames (test frames: 1000 + seed)
+TRAIN_FRAMES, TEST_FRAMES = 600, 50
 TARGETS = {"AP3D@0.5": 0.5, "P_loc": 0.95}
+LANE_WIDTH, DASH_PERIOD = 3.5, 12.0  # m: the demo scenes' lane width and dash + gap
+REAL = ROOT.parent / "shared" / "reference"
 
 
 def sh(*args) -> None:
@@ -28,62 +36,177 @@ def sh(*args) -> None:
     subprocess.run([str(a) for a in args], check=True, cwd=ROOT)
 
 
-def main() -> int:
+def lane_line_points(scene) -> tuple[list, list, list]:
+    """Image points of two lane-dividing lines and of one dash period, from the scene's marking geometry.
+
+    These are the points a user clicks (or a line detector finds) on the markings: the lane lines of the
+    first carriageway at x = offset + lane_width and offset + 2 lane_width, and the start of two
+    consecutive dashes of the first of them, projected with the scene's reference camera.
+    """
+    cam = scene.camera_model()
+    c = scene.road.carriageways[0]
+    x1, x2 = c.offset + scene.road.lane_width, c.offset + 2 * scene.road.lane_width
+    *_, y0, y1 = scene.region_bounds(cam)
+    ya, yb = y0 + 0.3 * (y1 - y0), y0 + 0.9 * (y1 - y0)
+    X = lambda x, y: cam.project([[x, y, 0.0]])[0]
+    period = scene.road.markings.dash_length + scene.road.markings.gap_length
+    return [(X(x1, ya), X(x1, yb)), (X(x2, ya), X(x2, yb))], [X(x1, ya), X(x1, ya + period)], period
+
+
+def calibrate_scenes(traffic: dict | None = None) -> dict:
+    """VWL per demo scene -> OUT/calib/{name}.xml and OUT/scenes/{name}.yaml (camera.calib_file).
+
+    ``traffic``: keys that replace those of each scene's ``traffic`` section (the tries of the README).
+    """
+    import yaml
+
     from centerloc3d.calibration import calibrate_vwl
+    from centerloc3d.config_schema import load_yaml
+    from centerloc3d.io.svld3d import write_calibration
     from centerloc3d.scene import load_scene
 
-    bindir = Path(sys.executable).parent
-    OUT.mkdir(parents=True, exist_ok=True)
-    t0 = time.time()
-    print("== 1. VWL calibration of each camera from two lane lines (3.5 m apart) and a 12 m dash period")
+    scenes = {}
+    (OUT / "calib").mkdir(parents=True, exist_ok=True)
+    (OUT / "scenes").mkdir(parents=True, exist_ok=True)
     for name in SCENES:
-        cam = load_scene(ROOT / "scenes" / f"{name}.yaml").camera_model()
-        X = lambda x, y: cam.project([[x, y, 0.0]])[0]
-        est = calibrate_vwl([(X(1.0, 30), X(1.0, 70)), (X(4.5, 30), X(4.5, 70))], 3.5, [X(2.0, 35), X(2.0, 47)], 12.0,
-                            cam.image_size)[0]
-        print(f"   {name}: focal {est.focal:.3f} px (true {cam.focal}), tilt {est.tilt:.6f} ({cam.tilt}), "
-              f"pan {est.pan:.6f} ({cam.pan}), height {est.height:.5f} m ({cam.height})")
-    print(f"== 2. synthetic frames: {TRAIN_FRAMES} training + {TEST_FRAMES} held-out test frames per scene")
+        source = ROOT / "scenes" / f"{name}.yaml"
+        scene = load_scene(source)
+        true = scene.camera_model()
+        lanes, dash, period = lane_line_points(scene)
+        est = calibrate_vwl(lanes, scene.road.lane_width, dash, period, true.image_size)[0]
+        xml = OUT / "calib" / f"{name}.xml"
+        write_calibration(est, xml)
+        data = load_yaml(source)
+        data["camera"] = {"calib_file": f"../calib/{xml.name}", "image_size": list(true.image_size)}  # relative: movable
+        data["traffic"] = {**data.get("traffic", {}), **(traffic or {})}
+        data["description"] = f"{data.get('description', name)}; camera calibrated by VWL ({xml.name})"
+        path = OUT / "scenes" / f"{name}.yaml"
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        used = load_scene(path).camera_model()
+        print(f"   {name}: focal {used.focal:.3f} px (true {true.focal}), tilt {used.tilt:.6f} ({true.tilt}), "
+              f"pan {used.pan:.6f} ({true.pan}), height {used.height:.5f} m ({true.height}) -> {xml}")
+        scenes[name] = path
+    return scenes
+
+
+def run_config(config: Path, cpu_bf16: str | None = None) -> Path:
+    """``config`` as this run trains it: data sources under runs/demo/ moved to OUT, ``schedule.cpu_bf16``
+    replaced when given; the same file when nothing changes, else a copy in OUT."""
+    import yaml
+
+    from centerloc3d.config_schema import load_yaml
+
+    default = ROOT / "runs" / "demo"
+    if OUT == default and cpu_bf16 is None:
+        return config
+    data = load_yaml(config)
+    for key in ("train", "val"):
+        for source in data.get("data", {}).get(key, []):
+            root = Path(source["root"])
+            root = root if root.is_absolute() else ROOT / root
+            if root.is_relative_to(default):
+                source["root"] = str(OUT / root.relative_to(default))
+    if cpu_bf16 is not None:
+        data.setdefault("schedule", {})["cpu_bf16"] = {"true": True, "false": False}.get(cpu_bf16, cpu_bf16)
+    path = OUT / f"{config.stem}.yaml"
+    path.write_text(f"# {config}, data under {OUT}, cpu_bf16 {cpu_bf16 or 'as given'}\n" + yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def headline(title: str, metrics_file: Path) -> dict:
+    overall = json.loads(metrics_file.read_text())["overall"]
+    m = overall["all"]
+    ap = m["AP3D@0.5"]
+    print(f"\n== {title}, mean over the classes")
+    print(f"   AP3D@0.5  {ap['11point']:.3f} (11-point)  {ap['all']:.3f} (all-point)   target >= {TARGETS['AP3D@0.5']}")
+    print("             per class (11-point): " + ", ".join(
+        f"{name} {c['AP3D@0.5']['11point']:.3f} ({c['n_gt']} vehicles)" for name, c in overall["classes"].items()))
+    print(f"   AP3D@0.7  {m['AP3D@0.7']['11point']:.3f} (11-point)  {m['AP3D@0.7']['all']:.3f} (all-point)")
+    print(f"   AP2D@0.5  {m['AP2D@0.5']['11point']:.3f} (11-point)  {m['AP2D@0.5']['all']:.3f} (all-point)")
+    print(f"   P_loc     {m['P_loc']:.4f}  (E_loc {m['E_loc']:.3f} m)   target >= {TARGETS['P_loc']}")
+    print(f"   P_dim     {m['P_dim']:.4f}  (E_dim {m['E_dim']:.3f} m)")
+    return m
+
+
+def predict_real_frames(bindir: Path, run: Path) -> None:
+    """Predictions of the demo model on the real frames of scene A's camera (official calibration)."""
+    calib = next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))), None)
+    frames = sorted((REAL / "svld3d" / "JPEGImages").glob("*.jpg")) + sorted((REAL / "real_frames_sceneA").glob("*.jpg"))
+    if calib is None or not frames:
+        print(f"   (skipped: no real frames of scene A under {REAL})")
+        return
+    folder = OUT / "real_input"
+    folder.mkdir(exist_ok=True)
+    for jpg in frames:
+        (folder / jpg.name).write_bytes(jpg.read_bytes())
+    sh(bindir / "centerloc3d", "predict", "--checkpoint", run / "best.pt", "--calib", calib, folder,
+       "--out", OUT / "predict_real", "--quiet")
+    print(f"   real frames of scene A's camera, drawn: {OUT / 'predict_real'} "
+          "(trained on synthetic frames only: the synthetic-to-real gap, see README)")
+
+
+def main(argv=None) -> int:
+    global OUT, CONFIG
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default=str(CONFIG), help="training config (default: configs/demo.yaml)")
+    ap.add_argument("--out", default=str(OUT), help="output folder (default: runs/demo); its data is reused")
+    ap.add_argument("--skip-info", action="store_true", help="do not print `centerloc3d info` first")
+    ap.add_argument("--cpu-bf16", choices=("auto", "true", "false"), default=None,
+                    help="replace the config's schedule.cpu_bf16 (e.g. false: float32 on any CPU)")
+    ap.add_argument("--traffic", type=json.loads, default=None, metavar="JSON",
+                    help='keys replacing those of the demo scenes\' traffic section, e.g. \'{"style": "box"}\'')
+    ap.add_argument("--no-test", action="store_true",
+                    help="a selection run: metrics on the val split only, the test set is not touched")
+    args = ap.parse_args(argv)
+    OUT, CONFIG = Path(args.out).resolve(), Path(args.config).resolve()
+    OUT.mkdir(parents=True, exist_ok=True)
+    config = run_config(CONFIG, args.cpu_bf16)
+    bindir = Path(sys.executable).parent
+    t0 = time.time()
+    if not args.skip_info:
+        print(f"== 0. this machine and {CONFIG.name} on it", flush=True)
+        sh(bindir / "centerloc3d", "info", "--config", config)
+    print("== 1. VWL calibration of each camera from two lane lines (3.5 m apart) and one 12 m dash period", flush=True)
+    scenes = calibrate_scenes(args.traffic)
+    print(f"== 2. synthetic frames: {TRAIN_FRAMES} training + {TEST_FRAMES} held-out test frames per scene", flush=True)
     for name, seed in SCENES.items():
-        scene = ROOT / "scenes" / f"{name}.yaml"
-        sh(bindir / "simgen", "generate", "--scene", scene, "--num", TRAIN_FRAMES, "--out", OUT / "data", "--seed", seed,
-           "--workers", 2, "--masks")
-        sh(bindir / "simgen", "generate", "--scene", scene, "--num", TEST_FRAMES, "--out", OUT / "test",
-           "--seed", 1000 + seed, "--workers", 2)
+        sh(bindir / "simgen", "generate", "--scene", scenes[name], "--num", TRAIN_FRAMES, "--out", OUT / "data",
+           "--seed", seed, "--workers", 2, "--quiet")
+        sh(bindir / "simgen", "generate", "--scene", scenes[name], "--num", TEST_FRAMES, "--out", OUT / "test",
+           "--seed", 1000 + seed, "--workers", 2, "--quiet")
     t_gen = time.time()
-    print("== 3. dataset checks")
+    print("== 3. dataset checks", flush=True)
     sh(bindir / "simgen", "check", OUT / "data")
     sh(bindir / "simgen", "check", OUT / "test")
-    print("== 4. training (configs/demo.yaml)")
+    print(f"== 4. training ({CONFIG.name})", flush=True)
     run = OUT / "train"
     resume = ["--resume"] if (run / "last.pt").exists() else []
-    sh(bindir / "centerloc3d", "train", "--config", ROOT / "configs" / "demo.yaml", "--out", run, *resume)
+    sh(bindir / "centerloc3d", "train", "--config", config, "--out", run, *resume)
     t_train = time.time()
-    print("== 5. evaluation on the held-out test frames")
+    print("== 5. metrics: the val split (selection), then the held-out test set (once)", flush=True)
+    sh(bindir / "centerloc3d", "eval", "--checkpoint", run / "best.pt", "--data", OUT / "data", "--split", "val",
+       "--out", OUT / "eval_val", "--quiet")
+    if args.no_test:
+        headline("validation split (synthetic)", OUT / "eval_val" / "metrics.json")
+        return 0
     sh(bindir / "centerloc3d", "eval", "--checkpoint", run / "best.pt", "--data", OUT / "test", "--split", "all",
        "--out", OUT / "eval", "--quiet")
-    print("== 6. prediction on a few test frames")
+    print("== 6. prediction on a few test frames and on real frames of scene A's camera", flush=True)
     frames = OUT / "predict_input"
     frames.mkdir(exist_ok=True)
     for jpg in sorted((OUT / "test" / "JPEGImages").glob("demo_A_*.jpg"))[:4]:
         (frames / jpg.name).write_bytes(jpg.read_bytes())
-    sh(bindir / "centerloc3d", "predict", "--checkpoint", run / "best.pt", "--scene", ROOT / "scenes" / "demo_A.yaml",
-       frames, "--out", OUT / "predict")
-    overall = json.loads((OUT / "eval" / "metrics.json").read_text())["overall"]
-    metrics = overall["all"]
-    ap = metrics["AP3D@0.5"]
-    print("\n== headline (held-out synthetic test set, mean over the classes)")
-    print(f"   AP3D@0.5  {ap['11point']:.3f} (11-point)  {ap['all']:.3f} (all-point)   target >= {TARGETS['AP3D@0.5']}")
-    print("             per class (11-point): " + ", ".join(
-        f"{name} {c['AP3D@0.5']['11point']:.3f} ({c['n_gt']} vehicles)" for name, c in overall["classes"].items()))
-    print(f"   AP3D@0.7  {metrics['AP3D@0.7']['11point']:.3f} (11-point)  {metrics['AP3D@0.7']['all']:.3f} (all-point)")
-    print(f"   P_loc     {metrics['P_loc']:.4f}  (E_loc {metrics['E_loc']:.3f} m)   target >= {TARGETS['P_loc']}")
-    print(f"   P_dim     {metrics['P_dim']:.4f}  (E_dim {metrics['E_dim']:.3f} m)")
-    print(f"   time: generation {t_gen - t0:.0f} s, training {t_train - t_gen:.0f} s, total {time.time() - t0:.0f} s")
+    sh(bindir / "centerloc3d", "predict", "--checkpoint", run / "best.pt", "--scene", scenes["demo_A"], frames,
+       "--out", OUT / "predict", "--quiet")
+    predict_real_frames(bindir, run)
+    headline("validation split (synthetic, what the configuration was chosen on)", OUT / "eval_val" / "metrics.json")
+    metrics = headline("held-out synthetic test set (evaluated once)", OUT / "eval" / "metrics.json")
+    print(f"\n   time: calibration + generation {t_gen - t0:.0f} s, training {t_train - t_gen:.0f} s, "
+          f"total {time.time() - t0:.0f} s")
     print(f"   everything is under {OUT}: report {OUT / 'eval' / 'report.md'}, TensorBoard: "
           f"tensorboard --logdir {run / 'tensorboard'}")
-    met = ap["11point"] >= TARGETS["AP3D@0.5"] and metrics["P_loc"] >= TARGETS["P_loc"]
-    print("   targets " + ("met" if met else "NOT met (see README: what would reach them)"))
+    met = metrics["AP3D@0.5"]["11point"] >= TARGETS["AP3D@0.5"] and metrics["P_loc"] >= TARGETS["P_loc"]
+    print("   targets " + ("met" if met else "NOT met (see README)"))
     return 0
 
 

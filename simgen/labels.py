@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from centerloc3d.geometry import CameraModel, box_2d, perspective_from_center, project_points
+from centerloc3d.geometry import CameraModel, box_2d, perspective_from_center, project_points, projected_center
 from centerloc3d.io.svld3d import ObjectLabel
 
 from .traffic import vehicle_vertices
@@ -110,6 +110,7 @@ def label_vehicles(camera: CameraModel, vehicles, instances: np.ndarray | None, 
     v3s = vehicle_vertices(vehicles, persp)                                                    # (N, 8, 3)
     v2s = project_points(camera.P, v3s.reshape(-1, 3)).reshape(-1, 8, 2)                       # (N, 8, 2)
     boxes = np.round(box_2d(v2s, camera.image_size), digits)                                   # (N, 4)
+    centres = np.round(projected_center(camera.P, v3s), digits)                                # (N, 2) veh_loc_2d
     for k, (veh, v3, v2) in enumerate(zip(vehicles, v3s, v2s), 1):
         hull = silhouette(v2)
         trunc = truncation(hull, camera.image_size)
@@ -129,7 +130,7 @@ def label_vehicles(camera: CameraModel, vehicles, instances: np.ndarray | None, 
             perspective=str(persp[k - 1]),
             base_point=v2r[1].copy(),
             vertex3d=v3,
-            centroid2d=np.round(v2.mean(0), digits),
+            centroid2d=centres[k - 1],
             extra={"visibility": f"{vis:.4f}", "truncation": f"{trunc:.4f}", "yaw": repr(float(veh.yaw))},
         ))
     return labels

@@ -21,11 +21,12 @@ vp1, at 1330 px from the principal point). When it is given
 (:func:`with_vanishing_point`, focal, roll and height kept) and refined with
 the vanishing point kept (focal and height, plus roll with ``fit_roll``):
 seven marks pin two or three parameters far better than five. Measured on
-session0_left, 6 perturbed automatic starts (vp1 moved up to 45 px, vp2 up
-to 1500 px, scale up to +-12 %) x 6 splits in halves (36 runs): held-out
-mean relative error 1.64 % on average, 2.30 % worst with the lane lines;
-2.11 % and 3.46 % without (the 'optimal' calibration: 0.64-1.21 % on the
-same held-out halves).
+session0_left with ``scripts/calib_perturbation_sweep.py`` (12 perturbed
+automatic starts: vp1 moved 15-45 px, vp2 up to 1500 px, scale set for a
+10-12 % error; x 3 splits in halves, 36 runs): held-out mean relative error
+1.68 % on average, 2.56 % worst with the lane lines; 2.03 % and 3.43 % without
+(``--no-lane-vp``; the 'optimal' calibration: 1.04-1.21 % on the same
+held-out halves).
 """
 from __future__ import annotations
 

@@ -5,9 +5,9 @@ import argparse
 import pickle
 import sys
 
-from . import brno, calib, data, evaluate, predict, train
+from . import brno, calib, data, evaluate, info, predict, train
 
-GROUPS = {"calib": calib, "brno": brno, "train": train, "eval": evaluate, "predict": predict, "data": data}
+GROUPS = {"calib": calib, "brno": brno, "train": train, "eval": evaluate, "predict": predict, "data": data, "info": info}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -9,7 +9,9 @@ def add_parser(sub) -> None:
     p.add_argument("--split", default="test", help="ImageSets/Main split (default test; 'all' for every annotation)")
     p.add_argument("--flat-list", default=None, help="evaluate an official DATA2021_*.txt list instead of a split")
     p.add_argument("--out", default=None, help="report folder (default: next to the checkpoint, eval_<split>)")
-    p.add_argument("--region", nargs=2, type=float, metavar=("ALONG", "ACROSS"), help="D_r in metres for every scene")
+    p.add_argument("--region", nargs=2, type=float, metavar=("ALONG", "ACROSS"),
+                   help="D_r in metres for every scene (default: from the scene files in a simgen dataset's manifest; "
+                        "needed for other data)")
     p.add_argument("--official-matching", action="store_true",
                    help="P_loc/P_dim with the official many-to-many counting instead of one-to-one matches")
     p.add_argument("--K", type=int, default=None)
@@ -19,9 +21,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    import sys
     from pathlib import Path
 
-    from ..engine.evaluate import evaluate_checkpoint, headline
+    from ..engine.evaluate import evaluate_checkpoint, headline, skipped_line
 
     split = None if args.split == "all" else args.split
     out = Path(args.out) if args.out else Path(args.checkpoint).parent / f"eval_{args.split}"
@@ -30,4 +33,6 @@ def run(args) -> int:
                                  flat_list=args.flat_list, progress=not args.quiet)
     print(headline(result))
     print(f"report: {out / 'report.md'}")
+    if result["settings"]["skipped_files"]:
+        print(f"centerloc3d: warning: {skipped_line(result['settings']['skipped_files'])}", file=sys.stderr)
     return 0

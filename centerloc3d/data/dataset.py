@@ -7,9 +7,15 @@ matrix of the INPUT image, after every transform) and ``A (3, 3)`` (original
 pixels -> input pixels), and meta (image id, source, original size).
 
 Bad files are found when the index is built (annotations parsed, images and
-calibrations looked up) and at load time (unreadable images); they are
-skipped and reported once through :mod:`logging` and :attr:`skipped`; an
-epoch never stops for them.
+calibrations looked up) and at load time (images that cannot be decoded,
+JPEGs cut short, a size other than the annotation's); they are skipped and
+reported once through :mod:`logging` and :attr:`~SVLD3DDataset.skipped`; an
+epoch never stops for them. An item whose image fails at load time is
+replaced by the next readable image (training keeps its batch sizes); the
+failed images are listed in :attr:`~SVLD3DDataset.unreadable` and in the
+item's ``meta["skipped"]``, from which :meth:`~SVLD3DDataset.note_skipped`
+brings what DataLoader worker processes found back into the main process's
+dataset (workers do not log: the main process logs each file once).
 """
 from __future__ import annotations
 
@@ -20,7 +26,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from torch.utils.data import Dataset, WeightedRandomSampler
+from torch.utils.data import Dataset, get_worker_info
 
 from ..io.files import DataFormatError, resolve_in_root
 from ..io.svld3d import CALIB, IMAGES, DatasetLayout, read_annotation, read_calibration, read_flat_list
@@ -44,7 +50,7 @@ class Source:
         root: dataset root (JPEGImages, Annotations, Calib, ImageSets/Main).
         split: split name (``train``, ``val``, ...) or None for every annotation.
         flat_list: path of an official ``DATA2021_*.txt`` list (then ``split`` is ignored).
-        weight: sampling weight of this source when mixing (see :func:`mixing_sampler`).
+        weight: sampling weight of this source when mixing (see :func:`centerloc3d.engine.train.epoch_order`).
     """
 
     root: str
@@ -110,6 +116,11 @@ class SVLD3DDataset(Dataset):
         max_objects: objects per image in the targets.
         centroid: ``'projected_center'`` or ``'label'`` (see :func:`sample_from_labels`).
         seed: seed of the augmentation streams (item ``i`` of epoch ``e`` uses ``(seed, e, i)``).
+
+    Attributes:
+        skipped: one message per file left out (naming it and why), at indexing or load time, each once.
+        unreadable: ``{image path: message}`` of the indexed images that failed to load (not decodable, a JPEG
+            cut short, another size than annotated); an item asked for one of them is the next readable image.
     """
 
     def __init__(self, sources, input_size=(512, 512), resize: str = "letterbox", augment: AugmentConfig | None = None,
@@ -122,6 +133,7 @@ class SVLD3DDataset(Dataset):
         self.centroid, self.seed, self.num_classes = centroid, seed, num_classes
         self.epoch = 0
         self.skipped: list[str] = []
+        self.unreadable: dict[str, str] = {}
         self._reported: set[str] = set()
         self._cameras: dict = {}
         self.entries: list[_Entry] = []
@@ -134,7 +146,20 @@ class SVLD3DDataset(Dataset):
         if message not in self._reported:
             self._reported.add(message)
             self.skipped.append(message)
-            log.warning("skipped: %s", message)
+            if get_worker_info() is None:  # in a DataLoader worker: the main process logs it (note_skipped)
+                log.warning("skipped: %s", message)
+
+    def report_unreadable(self, image, message: str) -> None:
+        """Record that ``image`` (an indexed image's path) failed to load with ``message`` (logged once)."""
+        self.unreadable.setdefault(str(image), str(message))
+        self._report(str(message))
+
+    def note_skipped(self, metas) -> None:
+        """Record the images skipped to make the items of ``metas`` (their ``meta["skipped"]``): brings what
+        DataLoader worker processes found into this dataset (no-op for what it knows already)."""
+        for meta in metas:
+            for image, message in meta.get("skipped", ()):
+                self.report_unreadable(image, message)
 
     def __len__(self) -> int:
         return len(self.entries)
@@ -152,7 +177,10 @@ class SVLD3DDataset(Dataset):
     def load_sample(self, index: int) -> Sample:
         """The original-size sample of entry ``index`` (raises on unreadable files)."""
         e = self.entries[index]
-        bgr = cv2.imread(str(e.image), cv2.IMREAD_COLOR)
+        data = e.image.read_bytes()
+        if not jpeg_complete(data):
+            raise DataFormatError(e.image, "image", "JPEG cut short (no end-of-image marker after its image data)")
+        bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
         if bgr is None:
             raise DataFormatError(e.image, "image", "cannot be decoded")
         image = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
@@ -170,16 +198,53 @@ class SVLD3DDataset(Dataset):
         return to_input_size(sample, self.input_size, self.resize)
 
     def __getitem__(self, index: int):
+        """Item ``index``; when its image fails to load, the next readable one (recorded in :attr:`unreadable`
+        and ``meta["skipped"]``, ``[(image path, message)]``)."""
+        skipped = []
         for attempt in range(len(self.entries)):
             i = (index + attempt) % len(self.entries)
             try:
                 sample = self.prepare(self.load_sample(i), i)
                 break
             except (DataFormatError, OSError, ValueError) as exc:
-                self._report(str(exc))
+                message = f"{exc} (replaced by the next readable image)"
+                skipped.append((str(self.entries[i].image), message))
+                self.report_unreadable(self.entries[i].image, message)
         else:  # pragma: no cover - every file is bad
             raise RuntimeError("every image of the dataset failed to load")
-        return to_tensors(sample, self.num_classes, self.max_objects, source=self.entries[i].source)
+        image, targets, meta = to_tensors(sample, self.num_classes, self.max_objects, source=self.entries[i].source)
+        meta["skipped"] = skipped
+        return image, targets, meta
+
+
+def jpeg_complete(data: bytes) -> bool:
+    """False for JPEG data cut short: no end-of-image marker after the start of its first scan (OpenCV decodes
+    such a file without an error, the missing rows grey). True for complete JPEGs and for other formats.
+
+    The marker segments before the first scan are walked by their lengths (an EXIF thumbnail's own
+    end-of-image marker lies inside one); in the scan data a 0xFF byte is always followed by 0x00 or a
+    restart marker, so 0xFF 0xD9 there can only be the end of the image. Bytes after it are allowed.
+    """
+    if data[:2] != b"\xff\xd8":
+        return True
+    pos, n = 2, len(data)
+    while pos + 1 < n:
+        if data[pos] != 0xFF:
+            return True  # not a marker where one belongs: a broken file, left to the decoder to refuse
+        marker = data[pos + 1]
+        if marker == 0xFF:  # fill byte
+            pos += 1
+        elif marker == 0xDA:  # start of scan
+            return data.find(b"\xff\xd9", pos + 2) >= 0
+        elif marker == 0xD9:
+            return True
+        elif marker == 0x01 or 0xD0 <= marker <= 0xD7:  # markers without a length
+            pos += 2
+        else:
+            if pos + 4 > n:
+                return False
+            pos += 2 + int.from_bytes(data[pos + 2:pos + 4], "big")
+    return False
 
 
 def normalize_image(image: np.ndarray) -> torch.Tensor:
@@ -202,11 +267,3 @@ def collate(batch):
     images = torch.stack([b[0] for b in batch])
     targets = {k: torch.stack([b[1][k] for b in batch]) for k in batch[0][1]}
     return images, targets, [b[2] for b in batch]
-
-
-def mixing_sampler(dataset: SVLD3DDataset, num_samples: int | None = None, seed: int = 0) -> WeightedRandomSampler:
-    """Sample the sources in proportion to their weights (each source's images equally likely within it)."""
-    counts = np.bincount([e.source for e in dataset.entries], minlength=len(dataset.sources))
-    weights = np.array([dataset.sources[e.source].weight / counts[e.source] for e in dataset.entries])
-    g = torch.Generator().manual_seed(seed)
-    return WeightedRandomSampler(torch.from_numpy(weights), num_samples or len(dataset), replacement=True, generator=g)

@@ -73,13 +73,15 @@ def sample_from_labels(image: np.ndarray, P: np.ndarray, objects: list[ObjectLab
     """Build a :class:`Sample` from official labels.
 
     Args:
-        centroid: ``'projected_center'`` (default): the 2D centroid is the
-            projection of the 3D box centre, so that back-projecting it at
+        centroid: ``'projected_center'`` (default): the 2D centroid is
+            computed, :func:`~centerloc3d.geometry.projected_center` of the
+            label's ``vertex3d`` through ``P``, so that back-projecting it at
             z = h/2 returns the centre exactly (labels without 3D fall back to
-            the label's); ``'label'``: the official ``veh_loc_2d`` (the mean of
-            the 8 projected vertices, which back-projects a few decimetres off).
+            the label's); ``'label'``: the file's ``veh_loc_2d``, the same
+            point as written (exact up to the file's rounding for simgen
+            labels; whole pixels, within about 1.2 px, for real labels).
     """
-    from ..geometry import project_points
+    from ..geometry import projected_center
 
     if centroid not in ("projected_center", "label"):
         raise ValueError(f"centroid must be 'projected_center' or 'label', got {centroid!r}")
@@ -93,7 +95,7 @@ def sample_from_labels(image: np.ndarray, P: np.ndarray, objects: list[ObjectLab
     vertex3d = np.array([o.vertex3d for o in objects], dtype=np.float64).reshape(n, 8, 3) if has3d else None
     center3d = vertex3d.mean(axis=1) if has3d else None
     if has3d and centroid == "projected_center":
-        centroid2d = project_points(np.asarray(P, dtype=np.float64), center3d)
+        centroid2d = projected_center(P, vertex3d)
     return Sample(image=image, P=np.asarray(P, dtype=np.float64), A=np.eye(3), cls=cls, vertex2d=vertex2d,
                   centroid2d=centroid2d, dims=dims, perspective=persp, vertex3d=vertex3d, center3d=center3d,
                   image_id=image_id)

@@ -85,9 +85,12 @@ class ScheduleSection:
     grad_clip: float | None = field(default=None, metadata=spec(gt=0))
     max_nonfinite_steps: int = field(default=10, metadata=spec(ge=1, doc="stop after this many non-finite losses in a row"))
     amp: bool = field(default=True, metadata=spec(doc="automatic mixed precision (float16) when CUDA is present"))
-    cpu_bf16: bool = field(default=False, metadata=spec(
-        doc="bfloat16 autocast when training on the CPU (about 2.5x faster on CPUs with AVX512-BF16 / AMX; "
-            "the losses are computed in float32)"))
+    cpu_bf16: bool | str = field(default="auto", metadata=spec(
+        choices=("auto",),
+        doc="bfloat16 autocast when training on the CPU (the losses are computed in float32): auto (on where the "
+            "CPU runs bfloat16 natively, AVX512-BF16 / AMX-BF16 / ARM BF16, float32 elsewhere; see "
+            "engine/precision.py), true or false (forced); a demo step is about 2.5x faster on such a CPU, "
+            "slower than float32 where bfloat16 is emulated"))
     channels_last: bool = True
 
     def check(self):

@@ -5,7 +5,13 @@ from its base point and dimensions). Detections are made on the ORIGINAL
 images (letterboxed inside the predictor) and compared in world
 coordinates. The region ``D_r`` of a scene (for P_loc) comes from
 ``--region``, else from the scene file recorded in a synthetic dataset's
-manifest, else the paper's highway value (120, 25) m with a warning.
+manifest; a scene with neither is refused before anything runs (P_loc
+depends on it: no default is guessed).
+
+Files that cannot be evaluated (an annotation that does not parse, a missing
+or undecodable image, a JPEG cut short) are left out of every figure and
+listed: ``settings["skipped_files"]`` (one message naming each file),
+``settings["n_skipped_files"]``, a line in ``report.md`` and a warning.
 """
 from __future__ import annotations
 
@@ -24,30 +30,41 @@ from ..metrics import evaluate, write_report
 from .inference import Predictor
 
 log = logging.getLogger(__name__)
-DEFAULT_REGION = (120.0, 25.0)
 
 
 def scene_regions(root, scenes, region=None) -> dict:
-    """``{scene: (D_ry, D_rx)}``: ``region`` for all, else from the dataset manifest's scene files, else the default."""
+    """``{scene: (D_ry, D_rx)}``: ``region`` for all, else from the scene files in the dataset's ``manifest.json``.
+
+    Raises:
+        ValueError: a scene without a region (no manifest, the scene not in it, its scene file unreadable),
+            naming the scene and the reason and asking for ``--region``.
+    """
     if region is not None:
-        return {s: tuple(region) for s in scenes}
-    found = {}
+        return {s: tuple(float(v) for v in region) for s in scenes}
+    found, why = {}, {}
     manifest = Path(root) / "manifest.json"
     if manifest.exists():
         from ..scene import load_scene
 
-        for entry in json.loads(manifest.read_text()).get("datasets", []):
+        try:
+            entries, default = json.loads(manifest.read_text()).get("datasets", []), f"{manifest} does not list it"
+        except (OSError, ValueError, AttributeError) as exc:
+            entries, default = [], f"{manifest} is unreadable ({exc})"
+        for entry in entries:
+            name = entry.get("scene") if isinstance(entry, dict) else None
             try:
                 sc = load_scene(entry["scene_file"])
-                found[entry["scene"]] = (sc.region.along, sc.region.across)
-            except (OSError, ValueError, KeyError):
-                continue
-    out = {}
-    for s in scenes:
-        if s not in found:
-            log.warning("no region known for scene %s: using %s m (pass --region ALONG ACROSS)", s, DEFAULT_REGION)
-        out[s] = found.get(s, DEFAULT_REGION)
-    return out
+                found[name] = (float(sc.region.along), float(sc.region.across))
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                why[name] = f"its scene file in {manifest} cannot be read ({exc})"
+    else:
+        default = f"{root} has no manifest.json (only simgen datasets record their scene files)"
+    missing = [s for s in scenes if s not in found]
+    if missing:
+        reasons = "; ".join(f"scene '{s}': {why.get(s, default)}" for s in missing)
+        raise ValueError(f"no region D_r known for {len(missing)} scene(s) ({reasons}): P_loc needs it, "
+                         f"pass --region ALONG ACROSS (metres)")
+    return {s: found[s] for s in scenes}
 
 
 def truth_of(sample) -> dict:
@@ -74,12 +91,13 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
     predictor = Predictor.from_checkpoint(checkpoint, K=K, score_threshold=score_threshold)
     dataset = SVLD3DDataset([Source(str(root), split=split, flat_list=flat_list)], input_size=predictor.input_size,
                             resize=predictor.resize, augment=None)
+    regions = scene_regions(root, sorted({e.calib.stem for e in dataset.entries}), region)  # refused before the run
     detections, truths, scene_of, seconds = [], [], [], []
     for i in tqdm(range(len(dataset)), desc="evaluating", unit="image", disable=not progress, dynamic_ncols=True):
         try:
             sample = dataset.load_sample(i)
         except (OSError, ValueError) as exc:
-            dataset._report(str(exc))
+            dataset.report_unreadable(dataset.entries[i].image, str(exc))
             continue
         det = predictor([sample.image], [sample.P])[0]
         seconds.append(predictor.last_seconds)
@@ -87,21 +105,31 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
         truths.append(truth_of(sample))
         scene_of.append(dataset.entries[i].calib.stem)
     if not truths:
-        raise ValueError(f"{root}: no image of split {split!r} could be evaluated")
-    regions = scene_regions(root, sorted(set(scene_of)), region)
+        raise ValueError(f"{root}: no image of split {split!r} could be evaluated ({len(dataset.skipped)} skipped)")
+    regions = {s: regions[s] for s in sorted(set(scene_of))}
     result = evaluate(detections, truths, regions, scene_of, one_to_one=one_to_one)
     fps = 1.0 / float(np.mean(seconds[1:] if len(seconds) > 1 else seconds))
     result["settings"].update({"checkpoint": str(checkpoint), "root": str(root), "split": split, "fps": fps,
-                               "regions": {k: list(v) for k, v in regions.items()}, "skipped_files": dataset.skipped})
+                               "regions": {k: list(v) for k, v in regions.items()},
+                               "skipped_files": list(dataset.skipped), "n_skipped_files": len(dataset.skipped)})
     if out_dir is not None:
         write_report(result, out_dir)
-        _append_fps(Path(out_dir) / "report.md", fps, len(seconds))
+        _append_fps(Path(out_dir) / "report.md", fps, len(seconds), dataset.skipped)
     return result
 
 
-def _append_fps(report: Path, fps: float, images: int) -> None:
+def skipped_line(skipped) -> str:
+    """One line saying how many files were left out of the evaluation and which (empty when none)."""
+    if not skipped:
+        return ""
+    return f"Skipped {len(skipped)} file(s), left out of every figure above: " + "; ".join(skipped)
+
+
+def _append_fps(report: Path, fps: float, images: int, skipped=()) -> None:
     text = report.read_text(encoding="utf-8")
     text += f"\nSpeed: {fps:.2f} FPS (network + decoding, per image, batch 1, {images} images, this machine).\n"
+    if skipped:
+        text += f"\n{skipped_line(skipped)}\n"
     write_text_atomic(report, text)
 
 

@@ -382,7 +382,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
                 write_bytes_atomic(image_file, frame.source.read_bytes())
             else:
                 write_image_atomic(image_file, np.ascontiguousarray(frame.image[..., ::-1]), jpeg_quality=95)
-            ann = detections_to_annotation(det, f"JPEGImages/{frame.name}.jpg", f"Calib/{calib_name}.xml", (w, h, 3))
+            ann = detections_to_annotation(det, f"JPEGImages/{frame.name}.jpg", f"Calib/{calib_name}.xml", (w, h, 3), cam.P)
             write_annotation(ann, out / "Annotations" / f"{frame.name}.xml")
             for rec in detection_records(frame.name, det):
                 jsonl.write(json.dumps(rec) + "\n")

@@ -8,12 +8,25 @@ validation loss); ``resume`` reloads the model, optimiser, scheduler, scaler,
 counters and random states and replays exactly what an uninterrupted run
 does from the next epoch on.
 
-Multi-GPU / multi-node: launch with PyTorch's ``torchrun`` (it sets
-``WORLD_SIZE``, ``RANK``, ``LOCAL_RANK``); each process takes every
-``WORLD_SIZE``-th sample of the epoch's order, only rank 0 writes.
+Multi-GPU / multi-node / multi-process CPU: launch with PyTorch's ``torchrun``
+(it sets ``WORLD_SIZE``, ``RANK``, ``LOCAL_RANK``; NCCL on CUDA, gloo on the
+CPU). The epoch's order is cut to a multiple of ``WORLD_SIZE`` and each
+process takes every ``WORLD_SIZE``-th sample of it, so every rank runs the
+same number of optimiser steps; a non-finite loss on any rank skips the step
+on all. Validation runs outside the DDP wrapper, after rank 0's BatchNorm
+statistics are broadcast (so every rank validates the weights rank 0 saves):
+rank ``r`` takes batches ``r, r + WORLD_SIZE, ...`` of the single-process
+validation batches, and the loss is the image-weighted mean over all ranks
+(all-reduced sum and count), so it equals the single-process value and every
+rank takes the same lr, early-stop and best-checkpoint decision. Only rank 0
+writes (checkpoints, log, TensorBoard, config.json); its log ends with
+``{"final_weights_sha256": [one per rank]}`` (:func:`weights_sha256` of each
+rank's final ``state_dict``, gathered across ranks: all equal). :func:`train`
+destroys the process group it created.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import math
@@ -32,6 +45,8 @@ from ..losses import CenterLoc3DLoss
 from ..model import CenterLoc3D, freeze_backbone
 from .checkpoint import load_checkpoint, model_state, rng_state, save_checkpoint, set_rng_state
 from .config import TrainConfig
+from .precision import describe as describe_precision
+from .precision import training_precision
 
 log = logging.getLogger(__name__)
 
@@ -58,13 +73,26 @@ def build_datasets(cfg: TrainConfig):
     common = dict(input_size=d.input_size, resize=d.resize, max_objects=d.max_objects, centroid=d.centroid, seed=cfg.seed)
     train = SVLD3DDataset(_sources(d.train), augment=cfg.augment.to_augment(), **common)
     if d.val:
-        return train, SVLD3DDataset(_sources(d.val), augment=None, **common)
+        val = SVLD3DDataset(_sources(d.val), augment=None, **common)
+        check_disjoint(train, val)
+        return train, val
     plain = SVLD3DDataset(_sources(d.train), augment=None, **common)
     order = np.random.default_rng(cfg.seed).permutation(len(train))
     n_val = max(1, int(round(d.val_fraction * len(train))))
     if len(train) - n_val < 1:
         raise ValueError(f"{len(train)} training images are too few to hold {n_val} out for validation")
     return Subset(train, sorted(order[n_val:].tolist())), Subset(plain, sorted(order[:n_val].tolist()))
+
+
+def check_disjoint(train, val) -> None:
+    """Refuse validation images that are also training images (same file): the validation loss would choose
+    the lr, the early stop and best.pt on frames the model learns from."""
+    seen = {e.image.resolve() for e in train.entries}
+    shared = sorted(str(e.image) for e in val.entries if e.image.resolve() in seen)
+    if shared:
+        raise ValueError(f"data.val shares {len(shared)} of its {len(val.entries)} images with data.train "
+                         f"(e.g. {shared[0]}): validate on frames that are not trained on, e.g. split: val "
+                         f"against split: train, not trainval")
 
 
 def _base(ds):
@@ -103,6 +131,16 @@ def _to(targets: dict, device) -> dict:
     return {k: v.to(device, non_blocking=True) for k, v in targets.items()}
 
 
+def weights_sha256(state_dict: dict) -> str:
+    """SHA-256 over the names and raw bytes (contiguous, on the CPU) of a ``state_dict``'s tensors, in order."""
+    h = hashlib.sha256()
+    for name, value in state_dict.items():
+        t = value.detach().cpu().contiguous().reshape(-1)
+        h.update(f"{name}:{t.dtype}:{tuple(value.shape)};".encode())
+        h.update(t.view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
 class Trainer:
     """Runs a :class:`TrainConfig` into ``out_dir``."""
 
@@ -110,12 +148,20 @@ class Trainer:
         self.cfg, self.out = cfg, Path(out_dir)
         self.rank, self.world = _distributed()
         self.device = torch.device(f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}" if torch.cuda.is_available() else "cpu")
-        if self.world > 1 and not torch.distributed.is_initialized():
-            torch.distributed.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
+        self.owns_process_group = False  # True: close() destroys the process group this trainer created
+        if self.world > 1:
+            if self.device.type == "cuda":
+                torch.cuda.set_device(self.device)  # object collectives on NCCL use the current device
+            if not torch.distributed.is_initialized():
+                torch.distributed.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
+                self.owns_process_group = True
         self.progress = progress and self.rank == 0
         torch.manual_seed(cfg.seed)
         np.random.seed(cfg.seed % 2**32)
         self.train_ds, self.val_ds = build_datasets(cfg)
+        if len(self.train_ds) < self.world:
+            self.close()
+            raise ValueError(f"{len(self.train_ds)} training images are too few for {self.world} processes")
         self.model = CenterLoc3D.from_config(cfg.model).to(self.device)
         if init_from:
             self.load_weights(init_from)
@@ -129,7 +175,16 @@ class Trainer:
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
         self.scheduler = self._build_scheduler()
         cuda = self.device.type == "cuda"
-        self.amp = s.amp if cuda else s.cpu_bf16
+        # CUDA: schedule.amp; CPU: schedule.cpu_bf16 (auto: bfloat16 where the CPU runs it natively). run() prints
+        # and logs the choice and its reason.
+        self.precision = training_precision(s, self.device.type)
+        if self.world > 1 and not cuda:  # every rank alike: bfloat16 only if every rank's choice is bfloat16
+            flag = torch.tensor([float(self.precision["precision"] == "bfloat16")])
+            torch.distributed.all_reduce(flag, op=torch.distributed.ReduceOp.MIN)
+            if self.precision["precision"] == "bfloat16" and flag.item() == 0:
+                self.precision = dict(self.precision, precision="float32",
+                                      reason=self.precision["reason"] + "; float32: another rank chose float32")
+        self.amp = self.precision["precision"] != "float32"
         self.amp_dtype = torch.float16 if cuda else torch.bfloat16
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp and cuda)
         self.epoch, self.step, self.best, self.bad_epochs, self.nonfinite = 0, 0, math.inf, 0, 0
@@ -157,13 +212,15 @@ class Trainer:
         return frozen, s.batch_size_frozen if frozen else s.batch_size
 
     def _epoch_samples(self, batch: int) -> int:
-        """Samples of an epoch over all ranks: the training set (an epoch order is as long), capped by steps_per_epoch."""
+        """Samples of an epoch over all ranks: the training set (an epoch order is as long), capped by steps_per_epoch,
+        cut to a multiple of the world size (every rank gets as many samples, so runs as many optimiser steps)."""
         n = len(self.train_ds)
-        return min(n, self.cfg.schedule.steps_per_epoch * batch * self.world) if self.cfg.schedule.steps_per_epoch else n
+        n = min(n, self.cfg.schedule.steps_per_epoch * batch * self.world) if self.cfg.schedule.steps_per_epoch else n
+        return n - n % self.world
 
     def _steps_in_epoch(self, epoch: int) -> int:
         _, batch = self._epoch_batch(epoch)
-        n = len(range(self.rank, self._epoch_samples(batch), self.world))
+        n = self._epoch_samples(batch) // self.world  # samples of each rank
         return n // batch if n >= batch else int(n > 0)  # the loader drops the last partial batch unless it is the only one
 
     # ------------------------------------------------------------------ state
@@ -195,7 +252,7 @@ class Trainer:
 
     # ------------------------------------------------------------------ loop
     def _loader(self, ds, order, batch_size: int) -> DataLoader:
-        order = order[self.rank::self.world]
+        """Batches of ``ds`` in ``order`` (this rank's share already), the last partial batch dropped unless it is the only one."""
         g = torch.Generator().manual_seed(self.cfg.seed)
         return DataLoader(ds, batch_size=batch_size, sampler=_Ordered(order), collate_fn=collate,
                           num_workers=self.cfg.data.workers, generator=g, drop_last=len(order) >= batch_size,
@@ -207,12 +264,13 @@ class Trainer:
         with open(self.out / "train_log.jsonl", "a", encoding="utf-8") as fh:
             fh.write(json.dumps(record) + "\n")
 
-    def losses(self, images, targets):
-        """``(total loss, {component: loss})`` of a collated batch, the forward under the configured autocast."""
+    def losses(self, images, targets, net=None):
+        """``(total loss, {component: loss})`` of a collated batch, the forward of ``net`` (default: the training
+        network, DDP-wrapped when distributed) under the configured autocast."""
         images = images.to(self.device, non_blocking=True).to(memory_format=self.memory_format)
         targets = _to(targets, self.device)
         with torch.autocast(device_type=self.device.type, dtype=self.amp_dtype, enabled=self.amp):
-            outputs = self.net(images)
+            outputs = (self.net if net is None else net)(images)
         outputs = {k: v.float() for k, v in outputs.items()}
         targets["P"] = targets["P"].to(torch.float32)
         targets["input_size"] = torch.tensor(self.cfg.data.input_size, dtype=torch.float32, device=self.device)
@@ -251,13 +309,14 @@ class Trainer:
         freeze_backbone(self.model, frozen)
         _base(self.train_ds).set_epoch(self.epoch)
         order = epoch_order(self.train_ds, self.epoch, self.cfg.seed)[: self._epoch_samples(batch)]
-        loader = self._loader(self.train_ds, order, batch)
+        loader = self._loader(self.train_ds, order[self.rank::self.world], batch)
         total, count = 0.0, 0
         bar = tqdm(loader, desc=f"epoch {self.epoch + 1}/{s.epochs}{' (backbone frozen)' if frozen else ''}",
                    disable=not self.progress, dynamic_ncols=True, leave=False)
-        for images, targets, _ in bar:
+        for images, targets, metas in bar:
+            _base(self.train_ds).note_skipped(metas)  # unreadable images the loader's workers replaced: logged once
             loss, parts = self.losses(images, targets)
-            if not torch.isfinite(loss):
+            if not self._all_finite(loss):
                 self.nonfinite += 1
                 self._log({"epoch": self.epoch, "step": self.step, "nonfinite": True})
                 log.warning("non-finite loss at epoch %d step %d: step skipped", self.epoch, self.step)
@@ -281,15 +340,51 @@ class Trainer:
             bar.set_postfix(loss=f"{value:.3f}", lr=f"{record['lr']:.1e}")
         return total / max(count, 1)
 
+    def _all_finite(self, loss: torch.Tensor) -> bool:
+        """Whether ``loss`` is finite on every rank (one rank skipping a DDP backward would hang the others)."""
+        finite = bool(torch.isfinite(loss))
+        if self.world > 1:
+            flag = torch.tensor([float(finite)], device=self.device)
+            torch.distributed.all_reduce(flag, op=torch.distributed.ReduceOp.MIN)
+            finite = bool(flag.item())
+        return finite
+
+    def _sync_buffers(self) -> None:
+        """Broadcast rank 0's buffers (BatchNorm statistics), as DDP does before each training forward."""
+        if self.world > 1:
+            for buffer in self.model.buffers():
+                torch.distributed.broadcast(buffer, src=0)
+
+    def validation_batches(self) -> list[list[int]]:
+        """This rank's validation batches: every ``WORLD_SIZE``-th of the single-process batches (consecutive
+        images; the last partial batch dropped unless it is the only one)."""
+        n, b = len(self.val_ds), self.cfg.schedule.batch_size
+        batches = [list(range(i, min(i + b, n))) for i in range(0, n, b)]
+        if n >= b:
+            batches = [x for x in batches if len(x) == b]
+        return batches[self.rank::self.world]
+
     @torch.no_grad()
     def validate(self) -> float:
-        self.net.eval()
-        loader = self._loader(self.val_ds, list(range(len(self.val_ds))), self.cfg.schedule.batch_size)
+        """Validation loss: image-weighted mean of the batch losses over every rank's batches (the same number
+        on every rank, and the same as one process over all batches).
+
+        Runs the unwrapped model: a DDP forward on unequal shards would leave a rank waiting for the others.
+        """
+        self._sync_buffers()
+        self.model.eval()
+        loader = self._loader(self.val_ds, [i for batch in self.validation_batches() for i in batch],
+                              self.cfg.schedule.batch_size)
         total, n = 0.0, 0
-        for images, targets, _ in loader:
-            loss, _ = self.losses(images, targets)
+        for images, targets, metas in loader:
+            _base(self.val_ds).note_skipped(metas)
+            loss, _ = self.losses(images, targets, net=self.model)
             total, n = total + float(loss) * len(images), n + len(images)
-        self.net.train()
+        self.model.train()
+        if self.world > 1:
+            sums = torch.tensor([total, float(n)], dtype=torch.float64, device=self.device)
+            torch.distributed.all_reduce(sums)
+            total, n = float(sums[0]), float(sums[1])
         return total / max(n, 1)
 
     def run(self) -> TrainResult:
@@ -297,6 +392,8 @@ class Trainer:
         if self.rank == 0:
             self.out.mkdir(parents=True, exist_ok=True)
             (self.out / "config.json").write_text(json.dumps(self.cfg.to_dict(), indent=2))
+            self._log(self.precision)  # the first record of a run (and of each resumed part): no "epoch" / "loss"
+            tqdm.write(describe_precision(self.precision))
             if self.cfg.log.tensorboard:
                 from torch.utils.tensorboard import SummaryWriter
 
@@ -334,9 +431,19 @@ class Trainer:
                 if self.progress:
                     tqdm.write(f"early stop: no validation improvement for {self.bad_epochs} epochs")
                 break
+        if self.world > 1:  # every rank's final weights, gathered: a check that the replicas stayed identical
+            digests = [None] * self.world
+            torch.distributed.all_gather_object(digests, weights_sha256(model_state(self.model)))
+            self._log({"final_weights_sha256": digests})
         if self.writer is not None:
             self.writer.close()
         return TrainResult(self.epoch - start_epoch, self.best, stopped, self.out)
+
+    def close(self) -> None:
+        """Destroy the process group if this trainer created it (so a ``torchrun`` job exits cleanly)."""
+        if self.owns_process_group and torch.distributed.is_initialized():
+            torch.distributed.destroy_process_group()
+        self.owns_process_group = False
 
     def _draw_validation_images(self) -> None:
         n = min(self.cfg.log.images, len(self.val_ds))
@@ -345,21 +452,25 @@ class Trainer:
         from ..decode import decode
         from .visualize import draw_prediction_vs_truth
 
-        self.net.eval()
+        self.model.eval()  # rank 0 alone draws: the unwrapped model, a DDP forward would wait for the other ranks
         with torch.no_grad():
             images, targets, _ = collate([self.val_ds[i] for i in range(n)])
-            out = self.net(images.to(self.device).to(memory_format=self.memory_format))
+            out = self.model(images.to(self.device).to(memory_format=self.memory_format))
             dets = decode({k: v.float() for k, v in out.items()}, targets["P"], torch.eye(3).expand(n, 3, 3),
                           K=self.cfg.eval.K, score_threshold=self.cfg.eval.score_threshold)
-        self.net.train()
+        self.model.train()
         for i in range(n):
             picture = draw_prediction_vs_truth(images[i], targets, i, dets[i], self.cfg.data.input_size)
             self.writer.add_image(f"val/{i}", picture, self.epoch, dataformats="HWC")
 
 
 def train(cfg: TrainConfig, out_dir, resume: bool = False, init_from=None, progress: bool = True) -> TrainResult:
-    """Train ``cfg`` into ``out_dir`` (``resume``: continue from its ``last.pt``)."""
+    """Train ``cfg`` into ``out_dir`` (``resume``: continue from its ``last.pt``); under ``torchrun``, the process
+    group the trainer created is destroyed at the end, also on an error."""
     trainer = Trainer(cfg, out_dir, init_from=init_from, progress=progress)
-    if resume:
-        trainer.resume()
-    return trainer.run()
+    try:
+        if resume:
+            trainer.resume()
+        return trainer.run()
+    finally:
+        trainer.close()

@@ -6,11 +6,11 @@ from .boxes import (
     box_from_base_point,
     box_vertices,
     boxes_from_vertices,
-    centroid_2d,
     normalize_yaw,
     perspective_from_center,
     perspective_sign,
     project_box,
+    projected_center,
 )
 from .camera import CameraModel, angles_from_rotation, as_camera, rotation_matrix
 from .projection import array_module, backproject_points, project_points, transform_projection
@@ -18,7 +18,7 @@ from .projection import array_module, backproject_points, project_points, transf
 __all__ = [
     "CameraModel", "rotation_matrix", "angles_from_rotation", "as_camera",
     "project_points", "backproject_points", "transform_projection", "array_module",
-    "box_vertices", "box_from_base_point", "boxes_from_vertices", "box_2d", "centroid_2d",
+    "box_vertices", "box_from_base_point", "boxes_from_vertices", "box_2d", "projected_center",
     "box_corners_bev", "perspective_from_center", "perspective_sign", "project_box",
     "normalize_yaw", "PERSPECTIVES",
 ]

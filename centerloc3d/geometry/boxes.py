@@ -200,9 +200,28 @@ def box_2d(vertices2d, image_size=None) -> np.ndarray:
     return np.concatenate([lo, hi - lo], axis=-1)
 
 
-def centroid_2d(vertices2d):
-    """The official 2D centroid (``veh_loc_2d``): the mean of the 8 projected vertices ``(..., 8, 2) -> (..., 2)``."""
-    return vertices2d.mean(-2)
+def projected_center(camera, vertices) -> np.ndarray:
+    """The official 2D centroid (``veh_loc_2d``): the projection of the 3D box centre.
+
+    The centre is the mean of the 8 vertices: the centre of the bottom face
+    raised by half the height (z = h / 2 for a box on the road). LabelImg-3D
+    writes ``veh_loc_2d`` this way and the official scripts back-project it at
+    z = h / 2 to get the 3D centre; it is NOT the mean of the 8 projected
+    vertices (which lies up to tens of pixels off for near, tall vehicles).
+    Real labels hold it rounded to whole pixels (within about 1.2 px).
+
+    Args:
+        camera: a :class:`CameraModel`, or ``P`` of shape ``(3, 4)`` / ``(N, 3, 4)`` (one per box).
+        vertices: ``(8, 3)`` or ``(..., 8, 3)`` box vertices (m).
+
+    Returns:
+        ``(2,)`` or ``(..., 2)`` pixels.
+    """
+    P = np.asarray(getattr(camera, "P", camera), dtype=np.float64)
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.shape[-2:] != (8, 3):
+        raise ValueError(f"projected_center expects vertices (..., 8, 3), got {v.shape}")
+    return project_points(P, v.mean(-2)[..., None, :])[..., 0, :]
 
 
 def project_box(camera, vertices) -> np.ndarray:

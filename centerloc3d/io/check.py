@@ -8,8 +8,10 @@ geometry, and ``centerloc3d`` must not depend on ``simgen``.
 Per annotation XML: it parses; its image and calibration resolve inside the
 root and exist; the image header is readable and its size is the recorded
 one; every object's ``vertex3d`` reprojects onto ``vertex2d`` within
-``tolerance_px``; ``base_point`` is vertex 1; the vertices follow the official
-order (the box rebuilt from the base point matches within ``tolerance_m``).
+``tolerance_px``, and so does ``veh_loc_2d`` onto the projection of the box
+centre (:func:`~centerloc3d.geometry.projected_center`); ``base_point`` is
+vertex 1; the vertices follow the official order (the box rebuilt from the
+base point matches within ``tolerance_m``).
 With ``Masks/`` (simgen ``--masks``) each mask is 16-bit with ids <= the
 object count. The split files present in ``ImageSets/Main`` (and those in
 ``require_splits``) name only annotated images.
@@ -31,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry import box_from_base_point, boxes_from_vertices, project_points
+from ..geometry import box_from_base_point, boxes_from_vertices, project_points, projected_center
 from .files import DataFormatError, resolve_in_root
 from .svld3d import CALIB, IMAGES, IMAGESETS, DatasetLayout, read_annotation, read_calibration, read_flat_list
 
@@ -47,6 +49,7 @@ class CheckReport:
         objects: objects per type.
         errors: one line per problem, naming the file.
         max_reprojection_px: largest ``|project(vertex3d) - vertex2d|`` (px).
+        max_centroid_px: largest ``|projected_center(vertex3d) - veh_loc_2d|`` (px).
         max_order_error_m: largest distance between the vertices and the box rebuilt from the base point (m).
         dims: per type, the ``(l, w, h)`` (m) of every object.
         visibility, truncation: values of the generator's extra tags where present.
@@ -58,6 +61,7 @@ class CheckReport:
     objects: Counter = field(default_factory=Counter)
     errors: list = field(default_factory=list)
     max_reprojection_px: float = 0.0
+    max_centroid_px: float = 0.0
     max_order_error_m: float = 0.0
     dims: dict = field(default_factory=lambda: defaultdict(list))
     visibility: list = field(default_factory=list)
@@ -100,9 +104,10 @@ def check_dataset(root, tolerance_px: float = 0.01, tolerance_m: float = 1e-3, f
 
     Args:
         root: dataset root (JPEGImages, Annotations, Calib, ImageSets/Main).
-        tolerance_px: largest reprojection error of ``vertex3d`` accepted (px);
-            synthetic labels are exact (1e-4 px), real labels are rounded to
-            whole pixels (about 1 px).
+        tolerance_px: largest reprojection error of ``vertex3d`` onto
+            ``vertex2d``, and of its box centre onto ``veh_loc_2d``, accepted
+            (px); synthetic labels are exact (1e-4 px), real labels are
+            rounded to whole pixels (about 1 px; ``veh_loc_2d`` within 1.2 px).
         tolerance_m: largest vertex-order error accepted (m).
         flat_list: an official ``DATA2021_*.txt`` to check instead of the XML files.
         require_splits: split names that must exist (``simgen check``: train and val).
@@ -178,18 +183,22 @@ def _check_object(path, k: int, obj, cam, report: CheckReport, tolerance_px: flo
         return
     try:
         err = float(np.abs(project_points(cam.P, obj.vertex3d) - obj.vertex2d).max())
+        centre_err = float(np.abs(projected_center(cam.P, obj.vertex3d) - obj.centroid2d).max())
         yaw = boxes_from_vertices(obj.vertex3d)[6]
         rebuilt = box_from_base_point(cam, project_points(cam.P, obj.vertex3d[1:2])[0], obj.dims, obj.perspective, yaw)
         order_err = float(np.abs(rebuilt - obj.vertex3d).max())
     except ValueError as exc:
         report.errors.append(f"{path}: object[{k}] cannot be checked: {exc}")
         return
-    if not math.isfinite(err) or not math.isfinite(order_err):
+    if not math.isfinite(err) or not math.isfinite(order_err) or not math.isfinite(centre_err):
         report.errors.append(f"{path}: object[{k}] vertices are not finite in this camera")
         return
     report.max_reprojection_px = max(report.max_reprojection_px, err)
     if err > tolerance_px:
         report.errors.append(f"{path}: object[{k}] vertex3d reprojects {err:.3f} px from vertex2d")
+    report.max_centroid_px = max(report.max_centroid_px, centre_err)
+    if centre_err > tolerance_px:
+        report.errors.append(f"{path}: object[{k}] veh_loc_2d lies {centre_err:.3f} px from the projected box centre")
     report.max_order_error_m = max(report.max_order_error_m, order_err)
     if order_err > tolerance_m:
         report.errors.append(f"{path}: object[{k}] does not follow the official vertex order ({order_err:.3f} m)")

@@ -13,9 +13,10 @@ state_dict), freeze (backbone freezing), neck (RetinaNet FPN P3-P7), fusion
 (stride-4 weighted fusion), heads (SE heatmap + regressions), network,
 complexity (parameter / MAC counts).
 """
-from .complexity import count_macs, count_parameters
+from .complexity import count_macs, count_macs_by_part, count_parameters
 from .freeze import freeze_backbone
 from .network import CenterLoc3D
 from .weights import LoadReport, load_backbone_weights
 
-__all__ = ["CenterLoc3D", "load_backbone_weights", "LoadReport", "freeze_backbone", "count_parameters", "count_macs"]
+__all__ = ["CenterLoc3D", "load_backbone_weights", "LoadReport", "freeze_backbone", "count_parameters", "count_macs",
+           "count_macs_by_part"]

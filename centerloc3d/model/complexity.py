@@ -8,8 +8,9 @@
     Linear           out_elements * in_features
 
 (biases, BN, activations, pooling and interpolation are not counted: <1 % here).
-Measured with ``.venv/bin/python -c "from centerloc3d.model import *; m = CenterLoc3D();
-print(count_parameters(m), count_macs(m))"`` (ResNet-50, 512x512, 3 classes):
+:func:`count_macs_by_part` groups the same counts by top-level submodule.
+Measured with ``.venv/bin/python scripts/bench_model.py --table-only`` (add
+``--upsample bilinear`` for the figures in brackets; ResNet-50, 512x512, 3 classes):
 
     part        parameters   MACs (deconv default)
     backbone    23.508 M     21.353 G
@@ -33,7 +34,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-__all__ = ["count_parameters", "count_macs"]
+__all__ = ["count_parameters", "count_macs", "count_macs_by_part"]
 
 
 def count_parameters(model: nn.Module, trainable_only: bool = False) -> int:
@@ -83,3 +84,38 @@ def count_macs(model: nn.Module, input_size=(512, 512), batch: int = 1, per_modu
         model.train(was_training)
     total = sum(counts.values())
     return (total, counts) if per_module else total
+
+
+def count_macs_by_part(model: nn.Module, input_size=(512, 512), batch: int = 1,
+                       parts: tuple[str, ...] = ("backbone", "fpn", "fusion", "heads"),
+                       exclude: tuple[type, ...] = ()) -> dict[str, int]:
+    """:func:`count_macs` (same forward pass and hooks) split by top-level submodule.
+
+    Args:
+        parts: names of direct children of ``model`` (``CenterLoc3D``: backbone,
+            fpn, fusion, heads).
+
+    Returns:
+        ``{part: macs}`` in the order of ``parts``, plus ``"other"`` when some counted
+        layer lies in none of them, so the values always sum to :func:`count_macs`'s total.
+
+    Raises:
+        ValueError: a name in ``parts`` is not a direct child of ``model``.
+    """
+    children = dict(model.named_children())
+    missing = [p for p in parts if p not in children]
+    if missing:
+        raise ValueError(f"count_macs_by_part: {', '.join(map(repr, missing))} not a top-level submodule "
+                         f"(have: {', '.join(children) or 'none'})")
+    _, per_module = count_macs(model, input_size, batch, per_module=True, exclude=exclude)
+    by_part = dict.fromkeys(parts, 0)
+    other = 0
+    for name, n in per_module.items():
+        top = name.split(".", 1)[0]
+        if top in by_part:
+            by_part[top] += n
+        else:
+            other += n
+    if other:
+        by_part["other"] = other
+    return by_part

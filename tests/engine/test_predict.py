@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from centerloc3d.geometry import CameraModel
+from centerloc3d.geometry import CameraModel, projected_center
 from centerloc3d.io.calib_files import read_camera_file
 from centerloc3d.io.svld3d import read_annotation, read_calibration
 from centerloc3d.scene import load_scene
@@ -67,6 +67,8 @@ def check_frame(out: Path, frame: str, records: list[dict], camera: CameraModel,
     for obj, r in zip(ann.objects, records):
         assert obj.type == r["type"] and float(obj.extra["score"]) == pytest.approx(r["score"])
         np.testing.assert_allclose(obj.centroid2d, r["centroid2d"], atol=1e-9)
+        # veh_loc_2d as in the official labels: the projection of the written box's centre through the image's camera
+        np.testing.assert_allclose(obj.centroid2d, projected_center(camera, obj.vertex3d), atol=1e-9)
         np.testing.assert_allclose(obj.dims, r["dims"], atol=1e-9)
         np.testing.assert_allclose(obj.vertex3d[:4].mean(0)[:2], r["center3d"][:2], atol=1e-6)
 

@@ -57,6 +57,26 @@ def test_bad_configs_name_the_key(make_config, patch, key):
     assert f"'{key}'" in str(info.value) or (key == "data.input_size" and "'data'" in str(info.value))
 
 
+def test_validation_on_training_frames_is_refused(make_config, engine_data, small_dataset, tmp_path):
+    from centerloc3d.engine.train import build_datasets
+
+    other = small_dataset("engval", 2, along=60, traffic="{vehicles: [4, 6]}")[1]
+    text = make_config().read_text()
+    cases = ((f"{{root: {engine_data}, split: trainval}}", f"{{root: {engine_data}, split: train}}", 6),  # train is in trainval
+             (f"{{root: {engine_data}}}", f"{{root: {engine_data}, split: train}}", 6),  # every annotation holds it
+             (f"{{root: {engine_data}, split: train}}", f"{{root: {other}}}", 0))  # another dataset: accepted
+    for k, (train_source, val_source, shared) in enumerate(cases):
+        path = tmp_path / f"cfg_{k}.yaml"
+        path.write_text(text.replace(f"train: [{{root: {engine_data}}}]", f"train: [{train_source}]\n  val: [{val_source}]"))
+        cfg = load_train_config(path)
+        if shared:
+            with pytest.raises(ValueError, match=f"data.val shares {shared} of its 6 images with data.train"):
+                build_datasets(cfg)
+        else:
+            train_ds, val_ds = build_datasets(cfg)
+            assert (len(train_ds), len(val_ds)) == (6, 2)
+
+
 def test_two_epochs_write_checkpoints_logs_and_tensorboard(make_config, tmp_path):
     cfg = load_train_config(make_config(epochs=2, tb="true"))
     out = tmp_path / "run"
@@ -126,7 +146,7 @@ def test_step_schedule_drops_the_lr_after_the_listed_epochs(make_config, tmp_pat
 def test_cpu_bf16_autocast_changes_the_arithmetic_but_not_the_loss(make_config, tmp_path):
     # the first step's loss is computed before any update, from the same initial weights and batch
     first = {}
-    for name, extra in (("fp32", ""), ("bf16", ", cpu_bf16: true")):
+    for name, extra in (("fp32", ", cpu_bf16: false"), ("bf16", ", cpu_bf16: true")):  # forced: the default is auto
         train(load_train_config(make_config(epochs=1, schedule=extra)), tmp_path / name, progress=False)
         first[name] = step_losses(tmp_path / name)[(0, 0)]
     assert first["bf16"] != first["fp32"], "bfloat16 autocast was not applied"

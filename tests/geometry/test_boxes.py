@@ -12,9 +12,9 @@ from centerloc3d.geometry import (
     box_from_base_point,
     box_vertices,
     boxes_from_vertices,
-    centroid_2d,
     perspective_from_center,
     perspective_sign,
+    projected_center,
 )
 
 DIMS = (4.5, 1.8, 1.5)
@@ -202,8 +202,35 @@ def test_box_2d_batched():
     np.testing.assert_allclose(out, [[10.0, 5.0, 21.0, 35.0], [110.0, 105.0, 21.0, 35.0]])
 
 
-def test_centroid_2d_hand_values():
-    np.testing.assert_allclose(centroid_2d(V2D), [20.5, 22.375])
+# --------------------------------------------------------------------------- veh_loc_2d: the projected box centre
+P_HAND = np.array([[100.0, 50.0, 0.0, 0.0], [0.0, 40.0, -100.0, 0.0], [0.0, 1.0, 0.0, 0.0]])  # u = 100x/y + 50, v = 40 - 100z/y
+
+
+def test_projected_center_hand_values():
+    # centre (5, 30, 0.75): u = 500/30 + 50, v = 40 - 75/30
+    np.testing.assert_allclose(projected_center(P_HAND, RIGHT_EXPECTED), [50.0 + 50.0 / 3.0, 37.5], atol=1e-12)
+
+
+def test_projected_center_batched_camera_and_per_box_matrices(scene_camera):
+    cam_a, cam_c = scene_camera("A"), scene_camera("C")
+    centers = np.array([(5.3, 41.7, 0.73), (-3.9, 60.2, 1.42), (2.0, 25.0, 1.2)])
+    dims = np.array([(4.41, 1.79, 1.46), (11.3, 2.7, 2.84), (6.0, 2.2, 2.4)])
+    v3 = box_vertices(centers, dims, np.array([0.0, 0.3, -1.1]))
+    out = projected_center(cam_a, v3)
+    assert out.shape == (3, 2)
+    np.testing.assert_allclose(out, cam_a.project(centers), atol=1e-9)
+    np.testing.assert_allclose(projected_center(cam_a.P, v3[1]), out[1], atol=1e-12)  # (8, 3) -> (2,)
+    # back-projecting it at half the height returns the box centre (the official scripts' use of veh_loc_2d)
+    np.testing.assert_allclose(cam_a.backproject(out, dims[:, 2] / 2), centers, atol=1e-9)
+    P = np.stack([cam_a.P, cam_c.P, cam_a.P])
+    np.testing.assert_allclose(projected_center(P, v3), [out[0], cam_c.project(centers[1:2])[0], out[2]], atol=1e-9)
+    # not the mean of the projected vertices: the bus 60 m away already differs by more than a pixel
+    assert np.linalg.norm(cam_a.project(v3[1]).mean(0) - out[1]) > 1.0
+
+
+def test_projected_center_rejects_other_shapes():
+    with pytest.raises(ValueError, match="vertices"):
+        projected_center(P_HAND, V2D)
 
 
 # --------------------------------------------------------------------------- the real reference label
@@ -229,10 +256,15 @@ def test_reference_label_vertex3d_reprojects(reference_label):
     assert err.max() < 1.5
 
 
-def test_reference_label_order_and_centroid(reference_label):
+def test_reference_label_order_and_perspective(reference_label):
     obj, _ = reference_label
     box = boxes_from_vertices(obj.vertex3d)
     np.testing.assert_allclose(box[3:6], obj.dims, atol=1e-3)  # official order: v1-v0 = width, v2-v1 = length
     assert abs(box[6]) < 0.02  # nearly axis-aligned (veh_angle 180)
     assert perspective_from_center(box[:3]) == obj.perspective
-    np.testing.assert_allclose(centroid_2d(obj.vertex2d), obj.centroid2d, atol=0.5)
+
+
+def test_reference_label_veh_loc_2d_is_the_projected_box_centre(reference_label):
+    # LabelImg-3D writes veh_loc_2d as the projection of the 3D box centre, rounded to whole pixels
+    obj, cam = reference_label
+    assert np.linalg.norm(projected_center(cam, obj.vertex3d) - obj.centroid2d) < 1.2

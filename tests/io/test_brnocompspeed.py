@@ -128,9 +128,9 @@ def test_optimal_calibration_distance_errors(gt, session_dir):
     assert s["count"] == 14 and errors["toVP1"]["count"] == 8 and errors["across"]["count"] == 6
     assert s["rel_mean"] < 3.0
     assert s["rel_max"] < 5.0
-    # the same distances as BrnoCompSpeed's own code
+    # the same distances as BrnoCompSpeed's own code, to 1e-12 relative (the README's figure)
     for row, m in zip(errors["per_distance"], gt["distanceMeasurement"]):
-        assert row["measured"] == pytest.approx(brno_ground_truth_distance(res.calibration, m["p1"], m["p2"]), rel=1e-9)
+        assert row["measured"] == pytest.approx(brno_ground_truth_distance(res.calibration, m["p1"], m["p2"]), rel=1e-12)
         assert row["rel_error"] == pytest.approx(abs(row["measured"] - m["distance"]) / m["distance"] * 100)
     table = format_error_table(errors)
     assert "all" in table and "toVP1" in table and f"{s['rel_mean']:.2f}" in table

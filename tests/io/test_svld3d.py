@@ -9,7 +9,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from centerloc3d.geometry import CameraModel, box_2d, box_vertices, centroid_2d
+from centerloc3d.geometry import CameraModel, box_2d, box_vertices, projected_center
 from centerloc3d.io import (
     Annotation,
     DataFormatError,
@@ -94,7 +94,7 @@ def synthetic_annotation():
         v2 = cam.project(v3)
         objs.append(ObjectLabel(type=kind, bbox2d=box_2d(v2), vertex2d=v2, dims=np.array(dims),
                                 perspective="right" if center[0] >= 0 else "left", base_point=v2[1], vertex3d=v3,
-                                centroid2d=centroid_2d(v2), angle=None,
+                                centroid2d=projected_center(cam, v3), angle=None,
                                 extra={"visibility": "0.85", "truncation": "0", "occlusion": "1"}))
     return Annotation(filename="/tmp/gen/JPEGImages/s_000001.jpg", calibfile="/tmp/gen/Calib/s.xml",
                       size=(1920, 1080, 3), objects=objs)

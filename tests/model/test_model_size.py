@@ -10,7 +10,7 @@ import pytest
 import torch
 from torch import nn
 
-from centerloc3d.model import CenterLoc3D, count_macs, count_parameters
+from centerloc3d.model import CenterLoc3D, count_macs, count_macs_by_part, count_parameters
 from centerloc3d.model.backbone import build_resnet
 
 PAPER_PARAMS = 34.95e6
@@ -62,3 +62,36 @@ def test_count_macs_simple_layers():
     # conv: 8*4*4 outputs (4x4 input) * 27; deconv: 8*4*4 inputs * 4*16; linear: 5 * 1024
     assert count_macs(m, (4, 4)) == 128 * 27 + 128 * 64 + 5 * 256
     assert m.training  # mode restored
+
+
+def test_macs_by_part_sum_to_total_and_match_readme(resnet50_model):
+    total = count_macs(resnet50_model, (512, 512))
+    parts = count_macs_by_part(resnet50_model, (512, 512))
+    assert list(parts) == ["backbone", "fpn", "fusion", "heads"]  # nothing outside the four parts
+    assert sum(parts.values()) == total
+    # the README's "Network" table (scripts/bench_model.py --table-only), G to 3 decimals
+    assert [round(v / 1e9, 3) for v in parts.values()] == [21.353, 4.422, 3.456, 2.441]
+    assert [round(count_parameters(getattr(resnet50_model, p)) / 1e6, 3) for p in parts] == [23.508, 7.997, 3.280, 0.150]
+    no_deconv = count_macs_by_part(resnet50_model, (512, 512), exclude=(nn.ConvTranspose2d,))
+    assert sum(no_deconv.values()) == count_macs(resnet50_model, (512, 512), exclude=(nn.ConvTranspose2d,))
+    assert no_deconv["backbone"] == parts["backbone"] and no_deconv["fusion"] < parts["fusion"]
+
+
+def test_macs_by_part_single_conv_by_hand():
+    class Net(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.stem = nn.Conv2d(3, 4, 3, stride=2, padding=1)   # 6x6 -> 3x3
+            self.tail = nn.Conv2d(4, 2, 1)
+
+        def forward(self, x):
+            return self.tail(torch.relu(self.stem(x)))
+
+    m = Net()
+    # stem: 4 * 3 * 3 outputs, each 3 * 3 * 3 multiply-accumulates = 36 * 27 = 972
+    # tail: 2 * 3 * 3 outputs, each 4 * 1 * 1 = 18 * 4 = 72
+    assert count_macs_by_part(m, (6, 6), parts=("stem", "tail")) == {"stem": 972, "tail": 72}
+    assert count_macs_by_part(m, (6, 6), parts=("stem",)) == {"stem": 972, "other": 72}
+    assert count_macs(m, (6, 6)) == 972 + 72
+    with pytest.raises(ValueError, match="'head'"):
+        count_macs_by_part(m, (6, 6), parts=("stem", "head"))

@@ -1,4 +1,6 @@
-"""The generator end to end with the real renderer: masks, determinism, shards, kill-and-resume, bad input."""
+"""The generator end to end with the real renderer: masks, determinism, shards, kill-and-resume, bad input.
+
+The masks against the labelled boxes at the pixel-centre convention: test_render_vs_label.py."""
 import os
 import signal
 import subprocess
@@ -11,10 +13,8 @@ import numpy as np
 import pytest
 
 from centerloc3d.io.svld3d import DatasetLayout, read_annotation, read_calibration
-from centerloc3d.scene import load_scene
 from simgen.check import check_dataset
 from simgen.dataset import generate
-from simgen.labels import rasterize, silhouette
 
 ROOT = Path(__file__).resolve().parents[2]
 SIMGEN = Path(sys.executable).with_name("simgen")
@@ -26,35 +26,13 @@ def files(root: Path) -> dict:
             if p.is_file() and p.name != "manifest.json"}
 
 
-def test_instance_masks_match_the_analytic_projection(tmp_path):
-    from simgen.frame import make_frame
-    from simgen.render import Renderer
-
-    scene = load_scene(ROOT / "scenes" / "A.yaml")
-    cam = scene.camera_model()
-    checked = 0
-    with Renderer(cam.image_size) as renderer:
-        for index in range(2):
-            frame = make_frame(scene, cam, 3, index, renderer)
-            for k, obj in enumerate(frame.annotation.objects, 1):
-                if float(obj.extra["visibility"]) < 0.999 or float(obj.extra["truncation"]) > 0:
-                    continue
-                own, (x0, y0) = rasterize(silhouette(obj.vertex2d), cam.image_size)
-                mask = frame.instances[y0:y0 + own.shape[0], x0:x0 + own.shape[1]] == k
-                assert (frame.instances == k).sum() == mask.sum()  # nothing of vehicle k outside its silhouette box
-                iou = (own & mask).sum() / (own | mask).sum()
-                assert iou >= 0.95, (index, k, iou)
-                checked += 1
-    assert checked >= 3
-
-
 def test_generate_writes_a_valid_dataset(tmp_path, small_scene):
     out = tmp_path / "ds"
     report = generate(small_scene, 4, out, seed=1, masks=True, progress=False)
     assert report.written == 4
     check = check_dataset(out)
     assert check.ok, check.errors[:5]
-    assert check.max_reprojection_px < 1e-3 and check.images == 4
+    assert check.max_reprojection_px < 1e-3 and check.images == 4  # the XML/Calib round trip (one camera wrote both)
     layout = DatasetLayout(out)
     assert len(layout.read_split("train")) + len(layout.read_split("val")) == 4
     ann = read_annotation(layout.annotation("small_000000"))
@@ -158,7 +136,7 @@ def test_worker_processes_write_the_same_dataset(tmp_path, small_scene):
     assert files(one) == files(two)
 
 
-def test_osmesa_backend_renders_the_same_labels(tmp_path, small_scene):
+def test_osmesa_backend_renders_the_same_masks_and_visibility(tmp_path, small_scene):
     egl, osm = tmp_path / "egl", tmp_path / "osmesa"
     for out, backend in ((egl, "egl"), (osm, "osmesa")):
         r = subprocess.run([str(SIMGEN), "generate", "--scene", str(small_scene), "--num", "1", "--out", str(out),
@@ -167,7 +145,6 @@ def test_osmesa_backend_renders_the_same_labels(tmp_path, small_scene):
     xml = "Annotations/small_000000.xml"
     a, b = (read_annotation(d / xml) for d in (egl, osm))
     for oa, ob in zip(a.objects, b.objects):
-        np.testing.assert_array_equal(oa.vertex2d, ob.vertex2d)  # labels are analytic
         assert abs(float(oa.extra["visibility"]) - float(ob.extra["visibility"])) < 0.02
     ma, mb = (cv2.imread(str(d / "Masks" / "small_000000.png"), cv2.IMREAD_UNCHANGED) for d in (egl, osm))
     assert (ma != mb).mean() < 0.002  # the two rasterisers agree on all but a few edge pixels

@@ -36,3 +36,23 @@ def test_pixel_count_of_hand_worked_polygons():
     assert pixel_count(left, SIZE) == 3 * 3
     # nothing inside the image
     assert pixel_count(square + 1000, SIZE) == 0
+
+
+def test_veh_loc_2d_is_the_projected_box_centre():
+    # the official veh_loc_2d: the 3D box centre (z = h / 2) projected, not the mean of the 8 projected vertices
+    from types import SimpleNamespace
+
+    from centerloc3d.geometry import CameraModel
+
+    from simgen.labels import label_vehicles
+
+    cam = CameraModel(2878.13, 0.17874, 0.26604, 10.11908, (1920, 1080))  # paper scene A
+    vehicles = [SimpleNamespace(type="Truck", center=np.array([3.5, 22.0, 1.6]), dims=np.array([9.0, 2.5, 3.2]), yaw=0.05),
+                SimpleNamespace(type="Car", center=np.array([-3.9, 60.2, 0.73]), dims=np.array([4.41, 1.79, 1.46]), yaw=3.1)]
+    labels = label_vehicles(cam, vehicles, None)
+    centres = np.array([v.center for v in vehicles])
+    got = np.array([o.centroid2d for o in labels])
+    np.testing.assert_allclose(got, cam.project(centres), atol=5e-5)  # the file's 4 decimals
+    back = cam.backproject(got, np.array([v.dims[2] for v in vehicles]) / 2)
+    np.testing.assert_allclose(back, centres, atol=1e-4)
+    assert np.linalg.norm(labels[0].vertex2d.mean(0) - got[0]) > 2.0  # the vertex mean would be pixels off

@@ -92,12 +92,12 @@ def test_plate_frame_shows_the_plate_except_under_vehicles(plate_scene):
     assert seen > 500, "the test scene should show vehicles"
 
 
-def test_plate_dataset_labels_are_exact_and_vehicles_stay_on_the_mask(tmp_path, plate_scene):
+def test_plate_dataset_xml_round_trips_and_vehicles_stay_on_the_mask(tmp_path, plate_scene):
     out = tmp_path / "ds"
     generate(plate_scene, 4, out, seed=3, progress=False)
     report = check_dataset(out)
     assert report.ok, report.errors[:5]
-    assert report.max_reprojection_px < 1e-3
+    assert report.max_reprojection_px < 1e-3  # vertex3d and vertex2d come from one camera: the XML/Calib round trip
     assert sum(report.objects.values()) >= 3
     layout = DatasetLayout(out)
     cam = read_calibration(layout.calibration("plated"), (W, H))
