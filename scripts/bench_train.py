@@ -47,7 +47,7 @@ def main(argv=None) -> int:
             cfg = load_train_config(args.config, {
                 "data": {"train": [{"root": str(frames)}], "val": [{"root": str(frames)}], "workers": 0},
                 "augment": {"enabled": False}, "log": {"tensorboard": False}, "schedule": {"cpu_bf16": bf16}})
-            trainer = Trainer(cfg, Path(tmp) / name, progress=False)
+            trainer = Trainer(cfg, Path(tmp) / name, progress=False, allow_shared_val=True)
             images, targets, _ = collate([trainer.train_ds[i] for i in range(batch)])
             if not results:
                 print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, CPU capability "

@@ -266,7 +266,7 @@ def estimate_training(config, warmup: int = 1, repeat: int = 3, scene=DEFAULT_SC
             frames = render_frames(scene, max(p["batch_size"] for p in phases), Path(tmp) / "frames", backend=backend)
             src = (SourceSection(root=str(frames)),)
             trainer = Trainer(dataclasses.replace(quiet, data=dataclasses.replace(quiet.data, train=src, val=src)),
-                              Path(tmp) / "run", progress=False)
+                              Path(tmp) / "run", progress=False, allow_shared_val=True)
             data = {"data": f"{len(trainer.train_ds)} frames of {scene} rendered for the estimate "
                             f"(the config's training data is not available: {str(exc).splitlines()[0]})",
                     "train_images": None}

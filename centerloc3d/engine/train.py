@@ -67,14 +67,19 @@ def _sources(sections) -> list[Source]:
     return [Source(root=s.root, split=s.split, flat_list=s.flat_list, weight=s.weight) for s in sections]
 
 
-def build_datasets(cfg: TrainConfig):
-    """``(train, val)`` datasets: ``val`` sources, or a fixed-seed 9:1 split of the training sources."""
+def build_datasets(cfg: TrainConfig, allow_shared_val: bool = False):
+    """``(train, val)`` datasets: ``val`` sources, or a fixed-seed 9:1 split of the training sources.
+
+    ``val`` sources that hold training images are refused (:func:`check_disjoint`) unless
+    ``allow_shared_val`` (benchmarks that only time steps on one small folder).
+    """
     d = cfg.data
     common = dict(input_size=d.input_size, resize=d.resize, max_objects=d.max_objects, centroid=d.centroid, seed=cfg.seed)
     train = SVLD3DDataset(_sources(d.train), augment=cfg.augment.to_augment(), **common)
     if d.val:
         val = SVLD3DDataset(_sources(d.val), augment=None, **common)
-        check_disjoint(train, val)
+        if not allow_shared_val:
+            check_disjoint(train, val)
         return train, val
     plain = SVLD3DDataset(_sources(d.train), augment=None, **common)
     order = np.random.default_rng(cfg.seed).permutation(len(train))
@@ -144,7 +149,7 @@ def weights_sha256(state_dict: dict) -> str:
 class Trainer:
     """Runs a :class:`TrainConfig` into ``out_dir``."""
 
-    def __init__(self, cfg: TrainConfig, out_dir, init_from=None, progress: bool = True):
+    def __init__(self, cfg: TrainConfig, out_dir, init_from=None, progress: bool = True, allow_shared_val: bool = False):
         self.cfg, self.out = cfg, Path(out_dir)
         self.rank, self.world = _distributed()
         self.device = torch.device(f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}" if torch.cuda.is_available() else "cpu")
@@ -158,7 +163,7 @@ class Trainer:
         self.progress = progress and self.rank == 0
         torch.manual_seed(cfg.seed)
         np.random.seed(cfg.seed % 2**32)
-        self.train_ds, self.val_ds = build_datasets(cfg)
+        self.train_ds, self.val_ds = build_datasets(cfg, allow_shared_val)
         if len(self.train_ds) < self.world:
             self.close()
             raise ValueError(f"{len(self.train_ds)} training images are too few for {self.world} processes")
