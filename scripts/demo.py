@@ -1,8 +1,8 @@
 """The main job, end to end on a CPU: calibrate, generate, train, validate, test, predict. Output: runs/demo/.
 
 0. What this machine offers and what configs/demo.yaml will do on it (`centerloc3d info`).
-1. Calibration of each demo camera by VWL from its own lane lines (two lane-dividing lines 3.5 m apart
-   and one dash period of 12 m, read off the rendered markings' geometry), written as the official
+1. Calibration of each demo camera by VWL from its own lane lines (two lane lines 3.5 m apart and one
+   dash period of 12 m, read off the rendered markings' geometry), written as the official
    calibration XML; that file is the camera the frames are generated with (`camera.calib_file`).
 2. Synthetic frames of two scenes (scene A's view and the pan-0 edge case, at the network's input size
    384x224): a training set (train / val splits) and a held-out test set rendered with other seeds.
@@ -27,7 +27,6 @@ CONFIG = ROOT / "configs" / "demo.yaml"
 SCENES = {"demo_A": 0, "demo_pan0": 1}  # scene -> seed of its training frames (test frames: 1000 + seed)
 TRAIN_FRAMES, TEST_FRAMES = 600, 50
 TARGETS = {"AP3D@0.5": 0.5, "P_loc": 0.95}
-LANE_WIDTH, DASH_PERIOD = 3.5, 12.0  # m: the demo scenes' lane width and dash + gap
 REAL = ROOT.parent / "shared" / "reference"
 
 
@@ -37,11 +36,12 @@ def sh(*args) -> None:
 
 
 def lane_line_points(scene) -> tuple[list, list, list]:
-    """Image points of two lane-dividing lines and of one dash period, from the scene's marking geometry.
+    """Image points of two lane lines and of one dash period, from the scene's marking geometry.
 
-    These are the points a user clicks (or a line detector finds) on the markings: the lane lines of the
-    first carriageway at x = offset + lane_width and offset + 2 lane_width, and the start of two
-    consecutive dashes of the first of them, projected with the scene's reference camera.
+    These are the points a user clicks (or a line detector finds) on the markings: the dashed lane divider
+    and the edge line of the first carriageway (x = offset + lane_width and offset + 2 lane_width, one lane
+    width apart), and two points one dash period (dash + gap) apart along the divider, projected with the
+    scene's reference camera. Returns ``(lane lines, length points, period in m)``.
     """
     cam = scene.camera_model()
     c = scene.road.carriageways[0]

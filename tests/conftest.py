@@ -99,3 +99,28 @@ def small_dataset(tmp_path_factory, small_scene_yaml):
         return path, folder / "data"
 
     return make
+
+
+# a tiny training run, shared by the engine and CLI tests
+CONFIG = """seed: 3
+data:
+  train: [{{root: {root}}}]
+  input_size: [128, 96]
+  resize: resize
+  max_objects: 16
+  workers: 0
+model: {{backbone: resnet18}}
+schedule: {{epochs: {epochs}, frozen_epochs: {frozen}, batch_size_frozen: 2, batch_size: 2, steps_per_epoch: {steps}, lr: {lr}, max_nonfinite_steps: 2{schedule}}}
+log: {{tensorboard: {tb}, images: 1}}
+"""
+
+
+def tiny_train_config(root, epochs=2, lr=1e-3, tb="false", frozen=1, steps=2, schedule="") -> str:
+    """YAML of a ResNet-18 run at 128x96 over ``root`` (a few seconds an epoch); ``schedule``: more
+    ``schedule`` keys, e.g. ``", lr_schedule: cosine"``."""
+    return CONFIG.format(root=root, epochs=epochs, lr=lr, tb=tb, frozen=frozen, steps=steps, schedule=schedule)
+
+
+@pytest.fixture(scope="session")
+def train_config_text():
+    return tiny_train_config

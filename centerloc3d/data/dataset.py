@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, get_worker_info
 
-from ..io.files import DataFormatError, resolve_in_root
+from ..io.files import DataFormatError, jpeg_complete, resolve_in_root
 from ..io.svld3d import CALIB, IMAGES, DatasetLayout, read_annotation, read_calibration, read_flat_list
 from .augment import AugmentConfig, augment
 from .sample import Sample, sample_from_labels
@@ -216,35 +216,6 @@ class SVLD3DDataset(Dataset):
         meta["skipped"] = skipped
         return image, targets, meta
 
-
-def jpeg_complete(data: bytes) -> bool:
-    """False for JPEG data cut short: no end-of-image marker after the start of its first scan (OpenCV decodes
-    such a file without an error, the missing rows grey). True for complete JPEGs and for other formats.
-
-    The marker segments before the first scan are walked by their lengths (an EXIF thumbnail's own
-    end-of-image marker lies inside one); in the scan data a 0xFF byte is always followed by 0x00 or a
-    restart marker, so 0xFF 0xD9 there can only be the end of the image. Bytes after it are allowed.
-    """
-    if data[:2] != b"\xff\xd8":
-        return True
-    pos, n = 2, len(data)
-    while pos + 1 < n:
-        if data[pos] != 0xFF:
-            return True  # not a marker where one belongs: a broken file, left to the decoder to refuse
-        marker = data[pos + 1]
-        if marker == 0xFF:  # fill byte
-            pos += 1
-        elif marker == 0xDA:  # start of scan
-            return data.find(b"\xff\xd9", pos + 2) >= 0
-        elif marker == 0xD9:
-            return True
-        elif marker == 0x01 or 0xD0 <= marker <= 0xD7:  # markers without a length
-            pos += 2
-        else:
-            if pos + 4 > n:
-                return False
-            pos += 2 + int.from_bytes(data[pos + 2:pos + 4], "big")
-    return False
 
 
 def normalize_image(image: np.ndarray) -> torch.Tensor:

@@ -12,20 +12,6 @@ from centerloc3d.engine.precision import cpu_bf16_native, resolve_cpu_bf16
 
 EXE = Path(sys.executable).with_name("centerloc3d")
 
-# the engine tests' tiny run (tests/engine/conftest.py): ResNet-18 at 128x96, batch 2, 2 steps an epoch
-CONFIG = """seed: 3
-data:
-  train: [{{root: {root}}}]
-  input_size: [128, 96]
-  resize: resize
-  max_objects: 16
-  workers: 0
-model: {{backbone: resnet18}}
-schedule: {{epochs: 3, frozen_epochs: 1, batch_size_frozen: 2, batch_size: 2, steps_per_epoch: 2{schedule}}}
-log: {{tensorboard: false}}
-"""
-
-
 def info(*args, timeout=900):  # generous: the machine may be shared; a run takes seconds alone
     return subprocess.run([str(EXE), "info", *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
@@ -50,9 +36,9 @@ def test_the_machine_report_is_json_with_native_bf16_cuda_and_working_egl_and_os
 
 
 @pytest.mark.parametrize("setting", ["", ", cpu_bf16: false"], ids=["auto", "false"])
-def test_a_config_gets_its_precision_and_a_measured_duration(data, tmp_path, setting):
+def test_a_config_gets_its_precision_and_a_measured_duration(data, tmp_path, setting, train_config_text):
     config = tmp_path / "tiny.yaml"
-    config.write_text(CONFIG.format(root=data, schedule=setting))
+    config.write_text(train_config_text(data, epochs=3, schedule=setting))  # 1 frozen + 2 trained epochs, 2 steps
     r = info("--config", config, "--json", "--no-render")
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)
@@ -71,11 +57,11 @@ def test_a_config_gets_its_precision_and_a_measured_duration(data, tmp_path, set
     assert all(p["seconds_per_step"] > 0 for p in e["phases"])
 
 
-def test_without_the_training_data_it_times_rendered_frames_and_says_the_duration_is_unknown(tmp_path):
+def test_without_the_training_data_it_times_rendered_frames_and_says_the_duration_is_unknown(tmp_path, train_config_text):
     from centerloc3d.engine.machine_info import format_info
 
     config = tmp_path / "nodata.yaml"
-    config.write_text(CONFIG.format(root=tmp_path / "missing", schedule=""))
+    config.write_text(train_config_text(tmp_path / "missing", epochs=3))
     r = info("--config", config, "--json", "--no-render", "--repeat", 1)
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from centerloc3d.data import AugmentConfig
-from centerloc3d.data.dataset import Source, SVLD3DDataset, collate, jpeg_complete
+from centerloc3d.data.dataset import Source, SVLD3DDataset, collate
+from centerloc3d.io.files import jpeg_complete
 from centerloc3d.io.files import DataFormatError
 
 
@@ -113,3 +114,11 @@ def test_flat_list_source(svld3d_dir, tmp_path):
     assert len(ds) == 5
     img, t, _ = ds[0]
     assert t["mask"].sum() == 6  # the first line has 6 objects
+
+
+def test_dataset_check_reports_an_image_cut_short(tiny_dataset, tmp_path):
+    from centerloc3d.io.check import check_dataset
+
+    report = check_dataset(cut_short_copy(tiny_dataset, tmp_path), tolerance_px=0.01)
+    assert len(report.errors) == 1 and "tiny_000002.jpg" in report.errors[0] and "cut short" in report.errors[0]
+    assert check_dataset(tiny_dataset, tolerance_px=0.01).errors == []
