@@ -55,6 +55,11 @@ def test_same_seed_same_bytes_and_shards_union_equals_full_run(tmp_path, small_s
     assert files(other) != files(full)
 
 
+def complete_annotations(root: Path) -> list:
+    """The XML files of finished frames (a killed run may leave a temporary ``.NAME.xml.XXXX.tmp.xml``)."""
+    return [p for p in (root / "Annotations").glob("*.xml") if not p.name.startswith(".")]
+
+
 def test_a_killed_run_resumes_to_the_uninterrupted_dataset(tmp_path, small_scene):
     ref = tmp_path / "ref"
     generate(small_scene, 10, ref, seed=2, masks=True, progress=False)
@@ -63,18 +68,18 @@ def test_a_killed_run_resumes_to_the_uninterrupted_dataset(tmp_path, small_scene
            "--masks", "--quiet"]
     proc = subprocess.Popen(cmd, start_new_session=True)
     deadline = time.time() + 120
-    while time.time() < deadline and len(list((out / "Annotations").glob("*.xml"))) < 3:
+    while time.time() < deadline and len(complete_annotations(out)) < 3:
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    done = len(list((out / "Annotations").glob("*.xml")))
+    done = len(complete_annotations(out))
     assert 3 <= done < 10, "the run should have been killed part-way"
-    for xml in (out / "Annotations").glob("*.xml"):  # every complete frame has its image and mask
+    for xml in complete_annotations(out):  # every complete frame has its image and mask
         assert (out / "JPEGImages" / f"{xml.stem}.jpg").exists() and (out / "Masks" / f"{xml.stem}.png").exists()
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert f"({done} already complete)" in r.stdout or f"({done + 1} already complete)" in r.stdout
-    assert files(out) == files(ref)
+    assert files(out) == files(ref)  # the killed run's temporary files are gone too
 
 
 def test_bad_scene_is_refused_before_anything_is_written(tmp_path, small_scene):
