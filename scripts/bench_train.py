@@ -13,7 +13,6 @@ not included (the trainer overlaps it with the step in its worker processes).
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -33,16 +32,13 @@ def main(argv=None) -> int:
 
     from centerloc3d.data.dataset import collate
     from centerloc3d.engine.config import load_train_config
-    from centerloc3d.engine.machine_info import time_training_step
+    from centerloc3d.engine.machine_info import DEFAULT_SCENE, render_frames, time_training_step
     from centerloc3d.engine.train import Trainer
 
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
-        frames = Path(tmp) / "frames"
         batch = load_train_config(args.config).schedule.batch_size
-        subprocess.run([str(Path(sys.executable).with_name("simgen")), "generate", "--scene",
-                        str(ROOT / "scenes" / "demo_A.yaml"), "--num", str(batch), "--out", str(frames), "--seed", "0",
-                        "--workers", "1", "--quiet"], check=True)
+        frames = render_frames(DEFAULT_SCENE, batch, Path(tmp) / "frames")
         for name, bf16 in (("float32", False), ("bfloat16 autocast", True)):
             cfg = load_train_config(args.config, {
                 "data": {"train": [{"root": str(frames)}], "val": [{"root": str(frames)}], "workers": 0},

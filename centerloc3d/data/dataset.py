@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, get_worker_info
 
-from ..io.files import DataFormatError, jpeg_complete, resolve_in_root
+from ..io.files import DataFormatError, require_complete_jpeg, resolve_in_root
 from ..io.svld3d import CALIB, IMAGES, DatasetLayout, read_annotation, read_calibration, read_flat_list
 from .augment import AugmentConfig, augment
 from .sample import Sample, sample_from_labels
@@ -177,9 +177,7 @@ class SVLD3DDataset(Dataset):
     def load_sample(self, index: int) -> Sample:
         """The original-size sample of entry ``index`` (raises on unreadable files)."""
         e = self.entries[index]
-        data = e.image.read_bytes()
-        if not jpeg_complete(data):
-            raise DataFormatError(e.image, "image", "JPEG cut short (no end-of-image marker after its image data)")
+        data = require_complete_jpeg(e.image, e.image.read_bytes())
         bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
         if bgr is None:
             raise DataFormatError(e.image, "image", "cannot be decoded")

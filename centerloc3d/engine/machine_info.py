@@ -39,7 +39,7 @@ from pathlib import Path
 
 import torch
 
-from .precision import bf16_features, cpu_bf16_native, cpu_capability, training_precision
+from .precision import bf16_features, cpu_bf16_native, cpu_capability, cpuinfo_value, training_precision
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENE = ROOT / "scenes" / "demo_A.yaml"
@@ -108,13 +108,9 @@ def versions() -> dict:
 
 def cpu_model() -> str:
     """The CPU's model name: ``/proc/cpuinfo`` where it is present, else what the platform or torch reports."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace").splitlines():
-            key, _, value = line.partition(":")
-            if key.strip().lower() in ("model name", "hardware", "processor name") and value.strip():
-                return value.strip()
-    except OSError:
-        pass
+    name = cpuinfo_value("model name", "hardware", "processor name")
+    if name:
+        return name
     get = getattr(torch.cpu, "get_capabilities", None)
     name = (get() or {}).get("cpu_name") if get is not None else None
     return name or platform.processor() or platform.machine() or "unknown"

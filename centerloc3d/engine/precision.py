@@ -45,17 +45,23 @@ def cpu_capability() -> str:
         return "unknown"
 
 
-def _cpuinfo_flags() -> set[str]:
-    """The CPU feature flags of ``/proc/cpuinfo`` (``flags`` on x86, ``Features`` on ARM); empty where it is absent."""
+def cpuinfo_value(*keys: str) -> str | None:
+    """The first non-empty value of ``/proc/cpuinfo`` under one of ``keys`` (lower case, e.g. ``"flags"``,
+    ``"model name"``); None where the file or the key is absent."""
     try:
         text = Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace")
     except OSError:
-        return set()
+        return None
     for line in text.splitlines():
         key, _, value = line.partition(":")
-        if key.strip().lower() in ("flags", "features"):
-            return set(value.split())
-    return set()
+        if key.strip().lower() in keys and value.strip():
+            return value.strip()
+    return None
+
+
+def _cpuinfo_flags() -> set[str]:
+    """The CPU feature flags of ``/proc/cpuinfo`` (``flags`` on x86, ``Features`` on ARM); empty where it is absent."""
+    return set((cpuinfo_value("flags", "features") or "").split())
 
 
 @functools.lru_cache(maxsize=1)

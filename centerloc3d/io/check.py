@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry import box_from_base_point, boxes_from_vertices, project_points, projected_center
-from .files import DataFormatError, jpeg_complete, resolve_in_root
+from .files import DataFormatError, require_complete_jpeg, resolve_in_root
 from .svld3d import CALIB, IMAGES, IMAGESETS, DatasetLayout, read_annotation, read_calibration, read_flat_list
 
 MASKS = "Masks"
@@ -92,8 +92,7 @@ def image_size_of(path) -> tuple[int, int]:
     (:func:`~centerloc3d.io.files.jpeg_complete`) is refused too."""
     from PIL import Image, UnidentifiedImageError
 
-    if not jpeg_complete(Path(path).read_bytes()):
-        raise DataFormatError(path, "image", "JPEG cut short (no end-of-image marker after its image data)")
+    require_complete_jpeg(path, Path(path).read_bytes())
     try:
         with Image.open(path) as im:
             return tuple(int(v) for v in im.size)

@@ -141,3 +141,11 @@ def jpeg_complete(data: bytes) -> bool:
                 return False
             pos += 2 + int.from_bytes(data[pos + 2:pos + 4], "big")
     return False
+
+
+def require_complete_jpeg(path, data: bytes) -> bytes:
+    """``data`` (the bytes of the image file ``path``) unless it is a JPEG cut short (:func:`jpeg_complete`):
+    then :class:`DataFormatError` naming the file."""
+    if not jpeg_complete(data):
+        raise DataFormatError(path, "image", "JPEG cut short (no end-of-image marker after its image data)")
+    return data
