@@ -15,12 +15,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from .constants import CLASS_NAMES, OUTPUT_STRIDE
 from .geometry import backproject_points, box_2d, box_vertices, perspective_from_center, projected_center
 from .io.svld3d import Annotation, ObjectLabel
 from .losses.regression import gather_feature
 
-CLASS_NAMES = ("Car", "Truck", "Bus")
-STRIDE = 4
+STRIDE = OUTPUT_STRIDE  # the name this module has always exported
 
 
 @dataclass
@@ -65,7 +65,7 @@ def _apply_homography(A: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
 @torch.no_grad()
 def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 0.1,
            class_names=CLASS_NAMES, stride: int = STRIDE, min_dim: float = 1e-2,
-           drop_above_horizon: bool = True) -> list[Detections]:
+           drop_above_horizon: bool = True, one_class_per_peak: bool = False) -> list[Detections]:
     """Decode a batch of head outputs into per-image detections in original-image pixels.
 
     Args:
@@ -83,6 +83,10 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
             every detection is a valid box.
         drop_above_horizon: drop detections whose centroid back-projects behind
             the camera (at or above the horizon of the plane z = h / 2).
+        one_class_per_peak: find the peaks on the best class's score of each cell and
+            keep that class alone (a vehicle between two classes, e.g. a truck that
+            also scores as a bus, gives one detection instead of one per class);
+            False: CenterNet's peaks per class channel.
 
     Returns:
         One :class:`Detections` per image, sorted by descending score.
@@ -100,13 +104,21 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
         raise ValueError(f"decode expects P_input (B, 3, 4) and A_to_input (B, 3, 3) with B={b}; "
                          f"got {tuple(P.shape)} and {tuple(A.shape)}")
 
-    # peaks: 3x3 max-pool NMS, then one top-K over classes x cells
-    pooled = F.max_pool2d(heat, kernel_size=3, stride=1, padding=1)
-    peaks = heat * (pooled == heat).to(heat.dtype)
-    k = min(int(K), c * h * w)
-    score, index = peaks.reshape(b, -1).topk(k, dim=1)
-    cls = index // (h * w)
-    cell = index % (h * w)
+    # peaks: 3x3 max-pool NMS, then one top-K over classes x cells (or over cells, of the best class)
+    if one_class_per_peak:
+        best, best_cls = heat.max(dim=1, keepdim=True)                             # (B, 1, h, w)
+        pooled = F.max_pool2d(best, kernel_size=3, stride=1, padding=1)
+        peaks = best * (pooled == best).to(heat.dtype)
+        k = min(int(K), h * w)
+        score, cell = peaks.reshape(b, -1).topk(k, dim=1)
+        cls = best_cls.reshape(b, -1).gather(1, cell)
+    else:
+        pooled = F.max_pool2d(heat, kernel_size=3, stride=1, padding=1)
+        peaks = heat * (pooled == heat).to(heat.dtype)
+        k = min(int(K), c * h * w)
+        score, index = peaks.reshape(b, -1).topk(k, dim=1)
+        cls = index // (h * w)
+        cell = index % (h * w)
     ys, xs = (cell // w).to(torch.float64), (cell % w).to(torch.float64)
 
     offset = gather_feature(outputs["offset"], cell).to(torch.float64)            # (B, k, 2)

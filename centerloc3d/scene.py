@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .constants import CLASS_NAMES, VEHICLE_STYLES
 from .config_schema import ConfigError, Range, build, load_yaml, spec
 from .geometry import CameraModel
 
-VEHICLE_TYPES = ("Car", "Truck", "Bus")
+VEHICLE_TYPES = CLASS_NAMES  # the name this module has always exported
 
 
 @dataclass(frozen=True)
@@ -112,7 +113,7 @@ class TrafficSection:
     lateral_std: float = field(default=0.2, metadata=spec(ge=0, le=1, doc="m around the lane centre"))
     mix: dict[str, float] = field(default_factory=lambda: {"Car": 0.88, "Truck": 0.04, "Bus": 0.08},
                                   metadata=spec(ge=0, choices=VEHICLE_TYPES))
-    style: str = field(default="box", metadata=spec(choices=("box", "shaped")))
+    style: str = field(default="box", metadata=spec(choices=VEHICLE_STYLES))
 
     def check(self):
         if sum(self.mix.values()) <= 0:
@@ -142,10 +143,13 @@ class BackgroundSection:
     ``road_mask``: a binary image of the same size, white = road; a vehicle is
     kept only if its base point and the centre of its bottom face project
     inside it (also without a plate).
+    ``plate_command``: how to build the plate when it is not in the repository
+    (shown in the error when the plate file is missing).
     """
 
     plate: str | None = None
     road_mask: str | None = None
+    plate_command: str | None = None
 
 
 @dataclass(frozen=True)
@@ -234,6 +238,9 @@ def _check_background(scene: SceneConfig, camera: CameraModel, path) -> None:
         try:
             read(file, camera.image_size)
         except (ValueError, OSError) as exc:
+            hint = scene.background.plate_command
+            if key == "background.plate" and hint and not file.is_file():
+                raise ConfigError(path, key, f"{exc}; build it (from the repository root) with: {hint}") from None
             raise ConfigError(path, key, str(exc)) from None
 
 

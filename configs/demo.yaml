@@ -1,16 +1,21 @@
-# The fast CPU config of `make demo`, chosen on the val split (README, "The demo"): ResNet-18 with a
-# 128-channel FPN and bilinear stride-4 fusion at 384x224 (the demo scenes are rendered at that size, so
-# nothing is resampled), float32 on a CPU without native bfloat16 (`cpu_bf16: auto`: bfloat16 autocast only
-# where the CPU runs it natively), 4 epochs of the 1080 training frames (540 steps at batch 8), lr 1e-3
-# dropped x0.1 after 3. The dimension loss is weighted 1.0 instead of the paper's 0.1: with so few steps the
-# 3D boxes' size is what limits the 3D IoU. Evaluation keeps peaks down to 0.05: AP is computed over the
-# ranked detections, a higher threshold only cuts recall.
+# The fast CPU config of `make demo`, chosen on validation data (README, "The demo"): ResNet-18 with a
+# 128-channel FPN and bilinear stride-4 fusion. The demo scenes are rendered at 384x224; the network sees
+# rows 48-224 of them (`crop`: the rows above hold no labelled vehicle, the region ends lower) resized to
+# 384x160, 29 % fewer pixels a step than the whole frame. float32 on a CPU without native bfloat16
+# (`cpu_bf16: auto`: bfloat16 autocast only where the CPU runs it natively), 4 epochs of the 1080 training
+# frames (540 steps at batch 8), lr 1e-3 dropped x0.1 after 3. The heatmap's truck and bus peaks weigh 8x
+# and 3x a car's (`class_weights`; 4 % and 8 % of the vehicles: unweighted, the truck channel never fires),
+# and decoding keeps one class per peak (a truck that also scores as a bus is one detection). The dimension
+# loss is weighted 1.0 instead of the paper's 0.1: with so few steps the 3D boxes' size is what limits the
+# 3D IoU. Evaluation keeps peaks down to 0.05: AP is computed over the ranked detections, a higher
+# threshold only cuts recall.
 # Data: synthetic frames of scenes demo_A and demo_pan0 (shaped vehicles) written by scripts/demo.py.
 seed: 0
 data:
   train: [{root: runs/demo/data, split: train}]
   val: [{root: runs/demo/data, split: val}]
-  input_size: [384, 224]
+  input_size: [384, 160]
+  crop: [0.0, 0.2143, 1.0, 1.0]  # (left, top, right, bottom) fractions: rows 48-224 of 224
   resize: resize
   max_objects: 64
   workers: 2
@@ -20,6 +25,7 @@ model:
   upsample: bilinear
 loss:
   weights: {size: 1.0}
+  class_weights: [1.0, 8.0, 3.0]  # Car, Truck, Bus
 augment: {enabled: true, color_jitter: 0.2, hue: 3, flip: 0.5, perspective: 0.0}
 schedule:
   epochs: 4
@@ -30,5 +36,5 @@ schedule:
   step_epochs: [3]
   early_stop_patience: 4
   cpu_bf16: auto
-eval: {K: 64, score_threshold: 0.05}
+eval: {K: 64, score_threshold: 0.05, one_class_per_peak: true}
 log: {tensorboard: true, images: 2}

@@ -4,11 +4,13 @@
 1. Calibration of each demo camera by VWL from its own lane lines (two lane lines 3.5 m apart and one
    dash period of 12 m, read off the rendered markings' geometry), written as the official
    calibration XML; that file is the camera the frames are generated with (`camera.calib_file`).
-2. Synthetic frames of two scenes (scene A's view and the pan-0 edge case, at the network's input size
-   384x224): a training set (train / val splits) and a held-out test set rendered with other seeds.
+2. Synthetic frames of two scenes (scene A's view and the pan-0 edge case, rendered at 384x224; the
+   network sees rows 48-224 resized to 384x160): a training set (train / val splits) and a held-out test
+   set rendered with other seeds (with ``--selection N``, also a separate validation set).
 3. Validation of the datasets (`simgen check`).
-4. Training of configs/demo.yaml (resumed when run again); the configuration was chosen on the val split.
-5. Metrics on the val split (what the configuration was chosen on), then ONCE on the held-out test set.
+4. Training of configs/demo.yaml (resumed when run again); the configuration was chosen on validation data
+   (the val split and a separate validation set, ``--no-test --selection 200``), never on the test set.
+5. Metrics on the val split, then ONCE on the held-out test set.
 6. Prediction on a few test frames, and on the real frames of scene A's camera in ../shared/reference
    (when present), so the synthetic-to-real gap can be seen.
 """
@@ -24,7 +26,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "runs" / "demo"
 CONFIG = ROOT / "configs" / "demo.yaml"
-SCENES = {"demo_A": 0, "demo_pan0": 1}  # scene -> seed of its training frames (test frames: 1000 + seed)
+SCENES = {"demo_A": 0, "demo_pan0": 1}  # scene -> seed of its training frames
+TEST_SEED, SELECTION_SEED = 1000, 2000  # + the scene's seed: the held-out test frames, a separate validation set
 TRAIN_FRAMES, TEST_FRAMES = 600, 50
 TARGETS = {"AP3D@0.5": 0.5, "P_loc": 0.95}
 REAL = ROOT.parent / "shared" / "reference"
@@ -89,17 +92,19 @@ def calibrate_scenes(traffic: dict | None = None) -> dict:
     return scenes
 
 
-def run_config(config: Path, cpu_bf16: str | None = None) -> Path:
+def run_config(config: Path, cpu_bf16: str | None = None, override: dict | None = None) -> Path:
     """``config`` as this run trains it: data sources under runs/demo/ moved to OUT, ``schedule.cpu_bf16``
-    replaced when given; the same file when nothing changes, else a copy in OUT."""
+    replaced when given, ``override`` (nested keys) merged in; the same file when nothing changes, else a
+    copy in OUT."""
     import yaml
 
     from centerloc3d.config_schema import load_yaml
+    from centerloc3d.engine.config import merge_config
 
     default = ROOT / "runs" / "demo"
-    if OUT == default and cpu_bf16 is None:
+    if OUT == default and cpu_bf16 is None and not override:
         return config
-    data = load_yaml(config)
+    data = merge_config(load_yaml(config), override or {})
     for key in ("train", "val"):
         for source in data.get("data", {}).get(key, []):
             root = Path(source["root"])
@@ -109,7 +114,8 @@ def run_config(config: Path, cpu_bf16: str | None = None) -> Path:
     if cpu_bf16 is not None:
         data.setdefault("schedule", {})["cpu_bf16"] = {"true": True, "false": False}.get(cpu_bf16, cpu_bf16)
     path = OUT / f"{config.stem}.yaml"
-    path.write_text(f"# {config}, data under {OUT}, cpu_bf16 {cpu_bf16 or 'as given'}\n" + yaml.safe_dump(data, sort_keys=False))
+    path.write_text(f"# {config}, data under {OUT}, cpu_bf16 {cpu_bf16 or 'as given'}, override {json.dumps(override or {})}\n"
+                    + yaml.safe_dump(data, sort_keys=False))
     return path
 
 
@@ -155,12 +161,17 @@ def main(argv=None) -> int:
                     help="replace the config's schedule.cpu_bf16 (e.g. false: float32 on any CPU)")
     ap.add_argument("--traffic", type=json.loads, default=None, metavar="JSON",
                     help='keys replacing those of the demo scenes\' traffic section, e.g. \'{"style": "box"}\'')
+    ap.add_argument("--override", type=json.loads, default=None, metavar="JSON",
+                    help='keys merged into the training config, e.g. \'{"loss": {"class_weights": null}}\'')
     ap.add_argument("--no-test", action="store_true",
-                    help="a selection run: metrics on the val split only, the test set is not touched")
+                    help="a selection run: metrics on the validation data only, the test set is not touched")
+    ap.add_argument("--selection", type=int, default=0, metavar="N",
+                    help=f"also generate N validation frames per scene with seeds {SELECTION_SEED} + the scene's "
+                         "(a separate validation set, larger than the val split) and evaluate on them")
     args = ap.parse_args(argv)
     OUT, CONFIG = Path(args.out).resolve(), Path(args.config).resolve()
     OUT.mkdir(parents=True, exist_ok=True)
-    config = run_config(CONFIG, args.cpu_bf16)
+    config = run_config(CONFIG, args.cpu_bf16, args.override)
     bindir = Path(sys.executable).parent
     t0 = time.time()
     if not args.skip_info:
@@ -173,11 +184,16 @@ def main(argv=None) -> int:
         sh(bindir / "simgen", "generate", "--scene", scenes[name], "--num", TRAIN_FRAMES, "--out", OUT / "data",
            "--seed", seed, "--workers", 2, "--quiet")
         sh(bindir / "simgen", "generate", "--scene", scenes[name], "--num", TEST_FRAMES, "--out", OUT / "test",
-           "--seed", 1000 + seed, "--workers", 2, "--quiet")
+           "--seed", TEST_SEED + seed, "--workers", 2, "--quiet")
+        if args.selection:
+            sh(bindir / "simgen", "generate", "--scene", scenes[name], "--num", args.selection, "--out",
+               OUT / "selection", "--seed", SELECTION_SEED + seed, "--workers", 2, "--quiet")
     t_gen = time.time()
     print("== 3. dataset checks", flush=True)
     sh(bindir / "simgen", "check", OUT / "data")
     sh(bindir / "simgen", "check", OUT / "test")
+    if args.selection:
+        sh(bindir / "simgen", "check", OUT / "selection")
     print(f"== 4. training ({CONFIG.name})", flush=True)
     run = OUT / "train"
     resume = ["--resume"] if (run / "last.pt").exists() else []
@@ -186,8 +202,14 @@ def main(argv=None) -> int:
     print("== 5. metrics: the val split (selection), then the held-out test set (once)", flush=True)
     sh(bindir / "centerloc3d", "eval", "--checkpoint", run / "best.pt", "--data", OUT / "data", "--split", "val",
        "--out", OUT / "eval_val", "--quiet")
+    if args.selection:
+        sh(bindir / "centerloc3d", "eval", "--checkpoint", run / "best.pt", "--data", OUT / "selection", "--split",
+           "all", "--out", OUT / "eval_selection", "--quiet")
     if args.no_test:
         headline("validation split (synthetic)", OUT / "eval_val" / "metrics.json")
+        if args.selection:
+            headline(f"separate validation set ({2 * args.selection} frames, seeds {SELECTION_SEED}+)",
+                     OUT / "eval_selection" / "metrics.json")
         return 0
     sh(bindir / "centerloc3d", "eval", "--checkpoint", run / "best.pt", "--data", OUT / "test", "--split", "all",
        "--out", OUT / "eval", "--quiet")

@@ -159,7 +159,7 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     Traffic -> world (empty with a plate) -> render -> sky, or composite over
     the plate -> camera effects; labels come from the analytic projection.
     """
-    from vehicle_meshes import vehicle_parts
+    from vehicle_meshes import pose_matrix, vehicle_parts
 
     t0 = time.perf_counter()
     rng = frame_streams(seed, index)
@@ -172,9 +172,7 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     placed = []
     for veh in vehicles:
         parts = vehicle_parts(veh.type, veh.dims, scene.traffic.style, rng["meshes"])
-        c, s = np.cos(veh.yaw), np.sin(veh.yaw)
-        pose = np.array([[c, -s, 0, veh.center[0]], [s, c, 0, veh.center[1]], [0, 0, 1, 0.0], [0, 0, 0, 1]])
-        placed.append((parts, pose))
+        placed.append((parts, pose_matrix(veh.center, veh.dims, veh.yaw)))
     light = sample_light(scene, rng["look"])
     t1 = time.perf_counter()
     out = renderer.render(camera, world, placed, light, shadows=scene.appearance.shadows)

@@ -14,13 +14,22 @@ import cv2
 import numpy as np
 
 from centerloc3d.geometry import CameraModel, box_2d, perspective_from_center, project_points, projected_center
+from centerloc3d.geometry.polygons import convex_hull_2d
 from centerloc3d.io.svld3d import ObjectLabel
 
 from .traffic import vehicle_vertices
 
 def silhouette(vertices2d: np.ndarray) -> np.ndarray:
-    """Convex hull ``(K, 2)`` (float, px) of projected vertices ``(8, 2)``."""
-    return cv2.convexHull(vertices2d.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    """Convex hull ``(K, 2)`` (float64, px) of projected vertices ``(8, 2)`` (:func:`convex_hull_2d`).
+
+    The vertices are first rounded to float32 and the hull starts at its
+    lexicographically largest vertex: the values and the order OpenCV's
+    ``convexHull`` gave the labels before (the OpenCV area routines below work
+    in float32 anyway).
+    """
+    hull = convex_hull_2d(np.asarray(vertices2d, dtype=np.float32))
+    start = max(range(len(hull)), key=lambda i: (hull[i, 0], hull[i, 1])) if len(hull) else 0
+    return np.roll(hull, -start, axis=0)
 
 
 def truncation(hull: np.ndarray, image_size) -> float:

@@ -1,6 +1,6 @@
 """Traffic sampler: which vehicles a frame shows, where, and how they are turned.
 
-World frame (DESIGN.md section 2): z up, y along the road, x to the right,
+World frame (docs/architecture.md, "One camera model"): z up, y along the road, x to the right,
 metres; camera at ``(0, 0, h)``. A frame's traffic is drawn from one
 ``np.random.Generator`` only, so the same generator state gives the same list;
 :func:`frame_rng` makes frame ``i`` of a run depend only on ``(seed, i)``.
@@ -31,7 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from centerloc3d.geometry import box_vertices, perspective_from_center, project_points
+from centerloc3d.geometry import box_corners_bev, box_vertices, perspective_from_center, project_points
+from centerloc3d.geometry.polygons import convex_hull_2d, convex_polygons_intersect  # noqa: F401  (also exported here)
 from vehicle_meshes.types import check_vehicle_type, sample_dims, sample_type
 
 MAX_FREE_GAP = 60.0  # m: gap range above min_gap at congestion 0
@@ -96,8 +97,8 @@ class Vehicle:
         return box_vertices(self.center, self.dims, self.yaw, perspective)
 
     def footprint(self) -> np.ndarray:
-        """``(4, 2)`` ground rectangle corners (m), counter-clockwise seen from above."""
-        return footprint(self.center[:2], self.dims[0], self.dims[1], self.yaw)
+        """``(4, 2)`` ground rectangle corners (m), counter-clockwise seen from above (:func:`box_corners_bev`)."""
+        return box_corners_bev(self.box[None])[0]
 
 
 def vehicle_vertices(vehicles, perspective=None) -> np.ndarray:
@@ -110,57 +111,15 @@ def vehicle_vertices(vehicles, perspective=None) -> np.ndarray:
                         np.array([v.yaw for v in vehicles], dtype=np.float64), perspective)
 
 
-def footprint(center_xy, length: float, width: float, yaw: float) -> np.ndarray:
-    """``(4, 2)`` corners (m) of a ``length x width`` rectangle at ``center_xy (2,)`` heading ``yaw`` (rad)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    heading, right = np.array([-s, c]), np.array([c, s])
-    signs = [(1, -1), (1, 1), (-1, 1), (-1, -1)]  # (right, heading): counter-clockwise
-    return np.array([center_xy + a * width / 2 * right + b * length / 2 * heading for a, b in signs])
-
-
 def _half_extents(length: float, width: float, yaw: float) -> tuple[float, float]:
     """Half extents (m) along x and y of the turned footprint."""
     c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
     return width / 2 * c + length / 2 * s, length / 2 * c + width / 2 * s
 
 
-def convex_polygons_intersect(a, b, tol: float = 1e-9) -> bool:
-    """Whether convex polygons ``a (N, 2)`` and ``b (M, 2)`` overlap by more than ``tol`` (separating axes)."""
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    for poly in (a, b):
-        edges = np.roll(poly, -1, axis=0) - poly
-        normals = np.stack([-edges[:, 1], edges[:, 0]], -1)
-        for n in normals:
-            norm = np.hypot(*n)
-            if norm < 1e-12:
-                continue
-            pa, pb = a @ (n / norm), b @ (n / norm)
-            if pa.max() <= pb.min() + tol or pb.max() <= pa.min() + tol:
-                return False
-    return True
-
-
 def footprints_overlap(a, b, tol: float = 1e-9) -> bool:
     """Whether two footprints ``(4, 2)`` (m) overlap by more than ``tol`` m (touching is not overlapping)."""
     return convex_polygons_intersect(a, b, tol)
-
-
-def convex_hull_2d(points) -> np.ndarray:
-    """``(K, 2)`` convex hull of ``points (N, 2)``, counter-clockwise (monotone chain)."""
-    pts = sorted(map(tuple, np.asarray(points, dtype=np.float64)))
-    if len(pts) <= 2:
-        return np.array(pts)
-
-    def half(seq):
-        out = []
-        for p in seq:
-            while len(out) >= 2 and (out[-1][0] - out[-2][0]) * (p[1] - out[-2][1]) - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0]) <= 0:
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(reversed(pts))
-    return np.array(lower[:-1] + upper[:-1])
 
 
 def in_view(camera, vertices) -> bool:

@@ -1,4 +1,4 @@
-"""Shared fixtures: the real reference files and the paper's five scenes (DESIGN.md section 7)."""
+"""Shared fixtures: the real reference files and the paper's five scenes (docs/architecture.md, "Reference scenes")."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,7 +7,7 @@ import pytest
 
 REFERENCE_DIR = Path(__file__).parents[1].parent / "shared" / "reference"
 
-# DESIGN.md section 7 (paper Table 4): f (px), tilt (rad), pan (rad), h (m), image (w, h)
+# docs/architecture.md "Reference scenes" (paper Table 4): f (px), tilt (rad), pan (rad), h (m), image (w, h)
 PAPER_SCENES = {
     "A": (2878.13, 0.17874, 0.26604, 10.11908, (1920, 1080)),
     "B": (3994.17, 0.15717, 0.35346, 8.07100, (1920, 1080)),

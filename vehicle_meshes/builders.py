@@ -16,9 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from centerloc3d.constants import VEHICLE_STYLES
+
 from .types import check_vehicle_type
 
-STYLES = ("box", "shaped")
+STYLES = VEHICLE_STYLES  # the names a scene's traffic.style may take
 
 # (rgb, weight, metallic, roughness): a realistic body palette (white, black, grey, silver dominate)
 CAR_PALETTE = (
@@ -284,9 +286,8 @@ def pose_matrix(center, dims, yaw: float) -> np.ndarray:
     c, d = np.asarray(center, dtype=np.float64), _check_dims(dims)
     if c.shape != (3,):
         raise ValueError(f"center must be (3,), got {c.shape}")
-    T = trimesh.transformations.rotation_matrix(float(yaw), [0, 0, 1])
-    T[:3, 3] = [c[0], c[1], c[2] - d[2] / 2]
-    return T
+    co, si = np.cos(float(yaw)), np.sin(float(yaw))
+    return np.array([[co, -si, 0.0, c[0]], [si, co, 0.0, c[1]], [0.0, 0.0, 1.0, c[2] - d[2] / 2], [0.0, 0.0, 0.0, 1.0]])
 
 
 def parts_bounds(parts: list[Part]) -> np.ndarray:

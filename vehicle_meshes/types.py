@@ -1,4 +1,4 @@
-"""Vehicle types and their size priors (metres), from the real SVLD-3D labels (DESIGN.md section 7).
+"""Vehicle types and their size priors (metres), from the real SVLD-3D labels (docs/architecture.md, "Reference scenes and vehicle sizes").
 
 Each dimension is a normal ``N(mean, std)`` truncated to ``[low, high]``,
 sampled by inverse CDF: exactly one uniform draw per dimension, so a draw
@@ -19,7 +19,9 @@ from statistics import NormalDist
 
 import numpy as np
 
-VEHICLE_TYPES = ("Car", "Truck", "Bus")
+from centerloc3d.constants import CLASS_NAMES
+
+VEHICLE_TYPES = CLASS_NAMES  # one list of types for the generator, the labels and the network
 
 _STANDARD = NormalDist()
 

@@ -77,18 +77,11 @@ class _Parametrisation:
 
 
 def _camera_from(q: dict, start: CameraModel, keep_vp: bool) -> CameraModel:
-    f = math.exp(q["log_focal"])
-    roll = q["roll"]
+    f, height, roll = math.exp(q["log_focal"]), math.exp(q["log_height"]), q["roll"]
     if keep_vp:
-        cx, cy = start.principal_point
-        vp = start.vanishing_point() - (cx, cy)
-        cr, sr = math.cos(roll), math.sin(roll)
-        u0, v0 = cr * vp[0] + sr * vp[1], -sr * vp[0] + cr * vp[1]  # vp with the roll undone
-        tilt = math.atan(-v0 / f)
-        pan = math.atan(-u0 * math.cos(tilt) / f)
-    else:
-        tilt, pan = q["tilt"], q["pan"]
-    return CameraModel(f, tilt, pan, math.exp(q["log_height"]), start.image_size, start.principal_point, roll)
+        return CameraModel.from_road_vanishing_point(start.vanishing_point(), f, height, start.image_size,
+                                                     start.principal_point, roll)
+    return start.replace(focal=f, tilt=q["tilt"], pan=q["pan"], height=height, roll=roll)
 
 
 def _fit(start: CameraModel, ends, lengths, param: _Parametrisation, prior_weight: float) -> CameraModel:

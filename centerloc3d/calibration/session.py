@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..geometry import CameraModel
+from ..geometry import CameraModel, road_vanishing_point_angles
 from .marks import mark_errors, refine_with_marks
 from .vwl import calibrate_vwl
 
@@ -84,10 +84,7 @@ def _mean_abs(camera: CameraModel, marks) -> float:
 
 def _camera_through_vp(focal: float, vp1, pp, image_size) -> CameraModel:
     """The roll-free camera of focal ``focal`` whose road vanishing point is ``vp1``, height 1 m."""
-    u0, v0 = np.asarray(vp1, dtype=np.float64) - pp
-    tilt = math.atan(-v0 / focal)
-    pan = math.atan(-u0 * math.cos(tilt) / focal)
-    return CameraModel(focal, tilt, pan, 1.0, image_size, tuple(pp))
+    return CameraModel.from_road_vanishing_point(vp1, focal, 1.0, image_size, tuple(pp))
 
 
 def _with_best_height(camera: CameraModel, marks) -> CameraModel:
@@ -97,8 +94,7 @@ def _with_best_height(camera: CameraModel, marks) -> CameraModel:
     if r.size == 0 or not np.any(r > 0):
         raise ValueError("no mark is in front of the camera")
     s = float(np.sum(r) / np.sum(r * r))
-    return CameraModel(camera.focal, camera.tilt, camera.pan, camera.height * s, camera.image_size,
-                       camera.principal_point, camera.roll)
+    return camera.replace(height=camera.height * s)
 
 
 def start_from_vp1(vp1, marks, to_vp1, image_size, principal_point=None) -> tuple[CameraModel, str]:
@@ -174,17 +170,11 @@ def lines_intersection(lines) -> np.ndarray:
 
 def with_vanishing_point(camera: CameraModel, vp) -> CameraModel:
     """``camera`` turned so that its road vanishing point is ``vp`` (px); focal, roll, height, pp kept."""
-    f, roll = camera.focal, camera.roll
-    cx, cy = camera.principal_point
-    d = np.asarray(vp, dtype=np.float64).reshape(2) - (cx, cy)
-    cr, sr = math.cos(roll), math.sin(roll)
-    u0, v0 = cr * d[0] + sr * d[1], -sr * d[0] + cr * d[1]  # the roll undone
-    if v0 >= 0:
+    tilt, pan = road_vanishing_point_angles(vp, camera.focal, camera.principal_point, camera.roll)
+    if tilt <= 0:  # v0 >= 0 (roll undone)
         raise ValueError(f"vanishing point {np.asarray(vp).tolist()} is not above the principal point: "
                          "the camera would not look down at the road")
-    tilt = math.atan(-v0 / f)
-    pan = math.atan(-u0 * math.cos(tilt) / f)
-    return CameraModel(f, tilt, pan, camera.height, camera.image_size, camera.principal_point, roll)
+    return camera.replace(tilt=tilt, pan=pan)
 
 
 @dataclass

@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from ..geometry import CameraModel
+from ..geometry import CameraModel, road_vanishing_point_angles
 
 TYPICAL_FOV_DEG = 50.0
 
@@ -141,8 +141,7 @@ def calibrate_vwl(lane_lines, lane_width, length_points, length, image_size,
     k = (vf - v0) * (vb - v0) / (vf - vb)
     cameras = []
     for f in vwl_focal_roots(u0, v0, delta, k, float(length), float(lane_width)):
-        tilt = math.atan(-v0 / f)
-        pan = math.atan(-u0 * math.cos(tilt) / f)
+        tilt, pan = road_vanishing_point_angles(vp, f, pp)
         h = f * lane_width * math.sin(tilt) / (abs(delta) * math.cos(pan))
         try:
             cameras.append(CameraModel(f, tilt, pan, h, size, tuple(pp)))

@@ -63,8 +63,17 @@ def add_parser(sub) -> None:
     f.add_argument("--quality", type=int, default=95, help="JPEG quality")
     f.set_defaults(func=run_frames)
 
-    pl = bs.add_parser("plate", help="background plate: per-pixel temporal median over sampled frames")
-    pl.add_argument("--video", required=True)
+    pl = bs.add_parser("plate", help="background plate: per-pixel temporal median over video frames, or consensus of a few stills",
+                       description="--video: per-pixel temporal median over sampled frames. --images: a few stills of one "
+                                   "camera, registered to the first (sub-pixel translation) and exposure-matched to it, then "
+                                   "per pixel the largest set of agreeing frames (see centerloc3d.io.still_plate): moving "
+                                   "vehicles are dropped, static ones (parked vehicles) kept.")
+    source = pl.add_mutually_exclusive_group(required=True)
+    source.add_argument("--video")
+    source.add_argument("--images", nargs="+", metavar="IMAGE",
+                        help="two or more stills of the same camera; the first is the reference (its calibration)")
+    pl.add_argument("--tolerance", type=float, default=24.0, help="--images: grey levels within which two frames agree")
+    pl.add_argument("--support-out", help="--images: also write the per-pixel number of agreeing frames (PNG, value x 60)")
     pl.add_argument("--out", required=True, help="image to write (.png recommended)")
     pl.add_argument("--frames", type=int, default=60, help="number of frames sampled")
     pl.add_argument("--stride", type=int, help="frame step (default: the frames spread over the whole video)")
@@ -222,6 +231,8 @@ def run_frames(args) -> int:
 def run_plate(args) -> int:
     from ..io.video import iter_video_frames, read_mask, temporal_median, video_frame_count, write_image_atomic
 
+    if args.images:
+        return _plate_from_stills(args)
     if args.frames < 1:
         raise ValueError(f"--frames must be >= 1, got {args.frames}")
     count = video_frame_count(args.video)
@@ -239,4 +250,30 @@ def run_plate(args) -> int:
         plate[~read_mask(args.mask, plate.shape)] = 0
     write_image_atomic(args.out, plate)
     print(f"wrote {args.out}: temporal median of {len(frames)} frames (stride {stride}), {plate.shape[1]}x{plate.shape[0]}")
+    return 0
+
+
+def _plate_from_stills(args) -> int:
+    """``brno plate --images``: consensus plate of a few stills (centerloc3d.io.still_plate), written atomically."""
+    from ..io.still_plate import consensus_plate, read_stills
+    from ..io.video import read_mask, write_image_atomic
+
+    n = len(args.images)
+    stack = read_stills(args.images, progress=lambda i, p: print(f"plate: reading {i + 1}/{n} {p}", flush=True))
+    print(f"plate: registering and voting over {n} stills of {stack.shape[2]}x{stack.shape[1]} "
+          f"(reference {args.images[0]}, tolerance {args.tolerance:g})", flush=True)
+    result = consensus_plate(stack, reference=0, tolerance=args.tolerance)
+    plate = result.plate
+    if args.mask:
+        plate = plate.copy()
+        plate[~read_mask(args.mask, plate.shape)] = 0
+    write_image_atomic(args.out, plate)
+    counts = np.bincount(result.support.ravel(), minlength=n + 1)
+    for path, (dx, dy), gain in zip(args.images, result.shifts, result.gains):
+        print(f"  {path}: shift ({dx:+.2f}, {dy:+.2f}) px undone, gains B/G/R {gain[0]:.3f} {gain[1]:.3f} {gain[2]:.3f}")
+    total = counts.sum()
+    print("  agreeing frames per pixel: " + ", ".join(f"{k}: {100 * c / total:.2f} %" for k, c in enumerate(counts) if c))
+    if args.support_out:
+        write_image_atomic(args.support_out, (np.minimum(result.support, 4) * 60).astype(np.uint8))
+    print(f"wrote {args.out}: consensus of {n} stills, {plate.shape[1]}x{plate.shape[0]}")
     return 0

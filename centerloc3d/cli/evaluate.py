@@ -16,6 +16,8 @@ def add_parser(sub) -> None:
                    help="P_loc/P_dim with the official many-to-many counting instead of one-to-one matches")
     p.add_argument("--K", type=int, default=None)
     p.add_argument("--score-threshold", type=float, default=None)
+    p.add_argument("--one-class-per-peak", choices=("true", "false"), default=None,
+                   help="decode one class per peak (true) or peaks per class (false); default: the checkpoint's eval section")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
 
@@ -30,7 +32,8 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path(args.checkpoint).parent / f"eval_{args.split}"
     result = evaluate_checkpoint(args.checkpoint, args.data, split, out, region=args.region,
                                  one_to_one=not args.official_matching, K=args.K, score_threshold=args.score_threshold,
-                                 flat_list=args.flat_list, progress=not args.quiet)
+                                 flat_list=args.flat_list, progress=not args.quiet,
+                                 one_class_per_peak=None if args.one_class_per_peak is None else args.one_class_per_peak == "true")
     print(headline(result))
     print(f"report: {out / 'report.md'}")
     if result["settings"]["skipped_files"]:

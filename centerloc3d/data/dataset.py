@@ -33,7 +33,7 @@ from ..io.svld3d import CALIB, IMAGES, DatasetLayout, read_annotation, read_cali
 from .augment import AugmentConfig, augment
 from .sample import Sample, sample_from_labels
 from .targets import encode_targets
-from .transforms import to_input_size
+from .transforms import crop_box, to_input_size
 
 log = logging.getLogger(__name__)
 
@@ -112,6 +112,7 @@ class SVLD3DDataset(Dataset):
         sources: :class:`Source` list (or dicts with its fields).
         input_size: network input ``(W, H)``, multiples of 32.
         resize: ``'letterbox'`` (official) or ``'resize'``.
+        crop: ``(left, top, right, bottom)`` fractions of each image kept before the resize, or None (all).
         augment: :class:`AugmentConfig` or None (evaluation).
         max_objects: objects per image in the targets.
         centroid: ``'projected_center'`` or ``'label'`` (see :func:`sample_from_labels`).
@@ -124,12 +125,14 @@ class SVLD3DDataset(Dataset):
     """
 
     def __init__(self, sources, input_size=(512, 512), resize: str = "letterbox", augment: AugmentConfig | None = None,
-                 max_objects: int = 128, centroid: str = "projected_center", seed: int = 0, num_classes: int = 3):
+                 max_objects: int = 128, centroid: str = "projected_center", seed: int = 0, num_classes: int = 3,
+                 crop=None):
         self.sources = [s if isinstance(s, Source) else Source(**s) for s in sources]
         self.input_size = tuple(int(v) for v in input_size)
         if any(v % 32 for v in self.input_size):
             raise ValueError(f"input_size {self.input_size} must be multiples of 32")
         self.resize, self.augment_cfg, self.max_objects = resize, augment, max_objects
+        self.crop = None if crop is None else crop_box((1.0, 1.0), crop)  # checked: fractions
         self.centroid, self.seed, self.num_classes = centroid, seed, num_classes
         self.epoch = 0
         self.skipped: list[str] = []
@@ -193,7 +196,7 @@ class SVLD3DDataset(Dataset):
         if self.augment_cfg is not None:
             rng = np.random.default_rng(np.random.SeedSequence([self.seed, self.epoch, index]))
             sample = augment(sample, self.augment_cfg, rng)
-        return to_input_size(sample, self.input_size, self.resize)
+        return to_input_size(sample, self.input_size, self.resize, self.crop)
 
     def __getitem__(self, index: int):
         """Item ``index``; when its image fails to load, the next readable one (recorded in :attr:`unreadable`

@@ -30,9 +30,10 @@ import math
 
 import numpy as np
 
+from ..constants import OUTPUT_STRIDE
 from .sample import Sample
 
-STRIDE = 4
+STRIDE = OUTPUT_STRIDE  # the name this module has always exported
 
 
 def gaussian_radius(height: float, width: float, min_overlap: float = 0.7) -> float:

@@ -97,11 +97,34 @@ def warp_sample(sample: Sample, A: np.ndarray, out_size, border_value=(0, 0, 0),
                    vertex3d=vertex3d, center3d=center3d)
 
 
-def to_input_size(sample: Sample, input_size, mode: str = "letterbox") -> Sample:
-    """Bring a sample to the network's input size by ``letterbox`` (official; grey padding) or ``resize``."""
-    if mode == "letterbox":
-        A = letterbox_matrix(sample.size, input_size)
-        return warp_sample(sample, A, input_size, border_value=(128, 128, 128))
-    if mode == "resize":
-        return warp_sample(sample, resize_matrix(sample.size, input_size), input_size)
-    raise ValueError(f"resize mode must be 'letterbox' or 'resize', got {mode!r}")
+def crop_box(size, crop) -> tuple[float, float, float, float]:
+    """The pixel box ``(x0, y0, x1, y1)`` (edges, px) of ``crop = (left, top, right, bottom)``, fractions of
+    ``size (w, h)`` (``(0, 0, 1, 1)`` is the whole image)."""
+    left, top, right, bottom = (float(v) for v in crop)
+    if not (0.0 <= left < right <= 1.0 and 0.0 <= top < bottom <= 1.0):
+        raise ValueError(f"crop must be (left, top, right, bottom) with 0 <= left < right <= 1 and "
+                         f"0 <= top < bottom <= 1 (fractions of the image), got {tuple(crop)}")
+    w, h = size
+    return left * w, top * h, right * w, bottom * h
+
+
+def input_matrix(size, input_size, mode: str = "letterbox", crop=None) -> np.ndarray:
+    """The pixel map ``(3, 3)`` from an image of ``size (w, h)`` to the network input ``input_size (W, H)``.
+
+    ``crop`` (fractions ``(left, top, right, bottom)``, see :func:`crop_box`) first keeps only that part of
+    the image (e.g. the rows above the region's far end, which hold no vehicle, are cut); ``mode`` then
+    fits it in by ``letterbox`` (official; uniform scale, padding) or ``resize`` (anisotropic scale).
+    """
+    if mode not in ("letterbox", "resize"):
+        raise ValueError(f"resize mode must be 'letterbox' or 'resize', got {mode!r}")
+    x0, y0, x1, y1 = crop_box(size, crop if crop is not None else (0.0, 0.0, 1.0, 1.0))
+    shift = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])  # a shift moves edges and centres alike
+    fit = letterbox_matrix if mode == "letterbox" else resize_matrix
+    return fit((x1 - x0, y1 - y0), input_size) @ shift
+
+
+def to_input_size(sample: Sample, input_size, mode: str = "letterbox", crop=None) -> Sample:
+    """Bring a sample to the network's input size by ``letterbox`` (official; grey padding) or ``resize``,
+    after an optional ``crop`` (fractions ``(left, top, right, bottom)`` of the image, see :func:`input_matrix`)."""
+    A = input_matrix(sample.size, input_size, mode, crop)
+    return warp_sample(sample, A, input_size, border_value=(128, 128, 128) if mode == "letterbox" else (0, 0, 0))

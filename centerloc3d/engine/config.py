@@ -32,6 +32,8 @@ class DataSection:
     val_fraction: float = field(default=0.1, metadata=spec(gt=0, lt=1, doc="held out of train when val is empty (9:1)"))
     input_size: tuple[int, ...] = field(default=(512, 512), metadata=spec(gt=0, length=2))
     resize: str = field(default="letterbox", metadata=spec(choices=("letterbox", "resize")))
+    crop: tuple[float, ...] | None = field(default=None, metadata=spec(ge=0, le=1, length=4, doc=(
+        "(left, top, right, bottom) fractions of each image kept before the resize (train, eval, predict)")))
     max_objects: int = field(default=128, metadata=spec(ge=1))
     centroid: str = field(default="projected_center", metadata=spec(choices=("projected_center", "label")))
     workers: int = field(default=2, metadata=spec(ge=0, le=64))
@@ -41,6 +43,10 @@ class DataSection:
             raise ValueError("data.train: at least one source is needed")
         if any(v % 32 for v in self.input_size):
             raise ValueError(f"data.input_size {list(self.input_size)} must be multiples of 32")
+        if self.crop is not None:
+            left, top, right, bottom = self.crop
+            if not (left < right and top < bottom):
+                raise ValueError(f"data.crop {list(self.crop)}: needs left < right and top < bottom")
 
 
 @dataclass(frozen=True)
@@ -110,6 +116,8 @@ class ScheduleSection:
 class EvalSection:
     K: int = field(default=100, metadata=spec(ge=1))
     score_threshold: float = field(default=0.1, metadata=spec(ge=0, le=1))
+    one_class_per_peak: bool = field(default=False, metadata=spec(doc=(
+        "decode peaks on each cell's best class and keep that class alone (False: peaks per class, CenterNet's)")))
     region: tuple[float, ...] | None = field(default=None, metadata=spec(gt=0, length=2, doc="(D_ry, D_rx) m; default: the scenes'"))
 
 
@@ -142,7 +150,7 @@ def load_train_config(path, overrides: dict | None = None) -> TrainConfig:
     path = Path(path)
     data = load_yaml(path)
     if overrides:
-        data = _merge(data, overrides)
+        data = merge_config(data, overrides)
     data["source"] = str(path)
     cfg = build(TrainConfig, data, path)
     from ..losses import CenterLoc3DLoss
@@ -161,8 +169,9 @@ def load_train_config(path, overrides: dict | None = None) -> TrainConfig:
     return cfg
 
 
-def _merge(base: dict, extra: dict) -> dict:
+def merge_config(base: dict, extra: dict) -> dict:
+    """``base`` with ``extra``'s keys merged in, nested mappings key by key (a new dict; inputs unchanged)."""
     out = dict(base)
     for k, v in extra.items():
-        out[k] = _merge(out.get(k, {}), v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        out[k] = merge_config(out.get(k, {}), v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
     return out

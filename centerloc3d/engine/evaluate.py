@@ -86,11 +86,15 @@ def detections_of(det) -> dict:
 
 def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=None, region=None, one_to_one: bool = True,
                         K: int | None = None, score_threshold: float | None = None, flat_list=None,
-                        progress: bool = True) -> dict:
-    """Run a checkpoint over a split and write ``metrics.json``, ``report.md`` and plots into ``out_dir``."""
-    predictor = Predictor.from_checkpoint(checkpoint, K=K, score_threshold=score_threshold)
+                        progress: bool = True, one_class_per_peak: bool | None = None) -> dict:
+    """Run a checkpoint over a split and write ``metrics.json``, ``report.md`` and plots into ``out_dir``.
+
+    ``K``, ``score_threshold``, ``one_class_per_peak``: decoding settings replacing the checkpoint's (None: its own).
+    """
+    predictor = Predictor.from_checkpoint(checkpoint, K=K, score_threshold=score_threshold,
+                                          one_class_per_peak=one_class_per_peak)
     dataset = SVLD3DDataset([Source(str(root), split=split, flat_list=flat_list)], input_size=predictor.input_size,
-                            resize=predictor.resize, augment=None)
+                            resize=predictor.resize, crop=predictor.crop, augment=None)
     regions = scene_regions(root, sorted({e.calib.stem for e in dataset.entries}), region)  # refused before the run
     detections, truths, scene_of, seconds = [], [], [], []
     for i in tqdm(range(len(dataset)), desc="evaluating", unit="image", disable=not progress, dynamic_ncols=True):
@@ -110,6 +114,8 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
     result = evaluate(detections, truths, regions, scene_of, one_to_one=one_to_one)
     fps = 1.0 / float(np.mean(seconds[1:] if len(seconds) > 1 else seconds))
     result["settings"].update({"checkpoint": str(checkpoint), "root": str(root), "split": split, "fps": fps,
+                               "K": predictor.K, "score_threshold": predictor.score_threshold,
+                               "one_class_per_peak": predictor.one_class_per_peak,
                                "regions": {k: list(v) for k, v in regions.items()},
                                "skipped_files": list(dataset.skipped), "n_skipped_files": len(dataset.skipped)})
     if out_dir is not None:

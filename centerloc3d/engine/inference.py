@@ -40,15 +40,18 @@ class Predictor:
         model: a :class:`CenterLoc3D` in eval mode.
         input_size: ``(W, H)`` of the network input.
         resize: ``'letterbox'`` or ``'resize'`` (as in training).
-        K, score_threshold: decoding settings.
+        crop: ``(left, top, right, bottom)`` fractions of each image kept before the resize (as in training), or None.
+        K, score_threshold, one_class_per_peak: decoding settings (see :func:`~centerloc3d.decode.decode`).
         channels_last: run in channels-last memory format (faster on CPU).
     """
 
     model: CenterLoc3D
     input_size: tuple[int, int]
     resize: str = "letterbox"
+    crop: tuple[float, float, float, float] | None = None
     K: int = 100
     score_threshold: float = 0.1
+    one_class_per_peak: bool = False
     channels_last: bool = True
 
     @classmethod
@@ -56,7 +59,9 @@ class Predictor:
         model, cfg = load_model(checkpoint, device)
         data, ev = cfg.get("data", {}), cfg.get("eval", {})
         kw = dict(input_size=tuple(data.get("input_size", (512, 512))), resize=data.get("resize", "letterbox"),
-                  K=ev.get("K", 100), score_threshold=ev.get("score_threshold", 0.1))
+                  crop=None if data.get("crop") is None else tuple(data["crop"]),
+                  K=ev.get("K", 100), score_threshold=ev.get("score_threshold", 0.1),
+                  one_class_per_peak=bool(ev.get("one_class_per_peak", False)))
         kw.update({k: v for k, v in overrides.items() if v is not None})
         return cls(model, **kw)
 
@@ -72,14 +77,16 @@ class Predictor:
     @torch.no_grad()
     def __call__(self, images: list[np.ndarray], P: list[np.ndarray]) -> list[Detections]:
         """Detections of uint8 RGB ``images`` whose cameras are ``P`` (each ``(3, 4)``, original pixels)."""
-        samples = [to_input_size(_bare_sample(im, p), self.input_size, self.resize) for im, p in zip(images, P)]
+        samples = [to_input_size(_bare_sample(im, p), self.input_size, self.resize, self.crop)
+                   for im, p in zip(images, P)]
         x = torch.stack([normalize_image(s.image) for s in samples]).to(self.device)
         if self.channels_last:
             x = x.to(memory_format=torch.channels_last)
         t0 = time.perf_counter()
         out = self.model(x)
         dets = decode({k: v.float() for k, v in out.items()}, torch.from_numpy(np.stack([s.P for s in samples])),
-                      torch.from_numpy(np.stack([s.A for s in samples])), K=self.K, score_threshold=self.score_threshold)
+                      torch.from_numpy(np.stack([s.A for s in samples])), K=self.K, score_threshold=self.score_threshold,
+                      one_class_per_peak=self.one_class_per_peak)
         self.last_seconds = time.perf_counter() - t0
         return dets
 

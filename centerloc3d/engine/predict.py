@@ -13,6 +13,12 @@ LabelImg-3D (or :class:`~centerloc3d.io.svld3d.DatasetLayout`) opens it::
 
 Frame names: the image's stem for images, ``{video stem}_{index:06d}`` for
 video frames (``index`` = the frame's index in the video).
+
+Structure: frame sources (:func:`image_source`, :func:`folder_source`,
+:func:`video_source`, chosen by :func:`open_input`) yield :class:`Frame` objects;
+:func:`predict` batches them through the network and hands each frame and its
+detections to the output writers (:class:`SvldWriter`, :class:`JsonlWriter`,
+:class:`PictureWriter`, :class:`BevWriter`; all :class:`OutputWriter`).
 """
 from __future__ import annotations
 
@@ -107,6 +113,8 @@ def _is_video(path: Path) -> bool:
 
 @dataclass
 class _Input:
+    """A frame source: its kind (``'image' | 'folder' | 'video'``), the frames, their count when known, the video's fps."""
+
     kind: str
     frames: Iterator[Frame]
     total: int | None
@@ -114,23 +122,41 @@ class _Input:
 
 
 def open_input(input_path, stride: int = 1, max_frames: int | None = None) -> _Input:
-    """The frames of an image, a folder of images (sorted by name) or a video, every ``stride``-th, at most ``max_frames``."""
-    from ..io.video import iter_video_frames, open_video
+    """The frames of an image, a folder of images (sorted by name) or a video, every ``stride``-th, at most ``max_frames``.
 
+    Dispatches to :func:`image_source`, :func:`folder_source` or :func:`video_source`.
+    """
     path = Path(input_path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: input not found (give an image, a folder of images or a video)")
     if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTS)
-        if not files:
-            raise ValueError(f"{path}: no images ({', '.join(IMAGE_EXTS)}) in this folder")
-        files = files[::stride][:max_frames]
-        names = _image_names(files)
-        return _Input("folder", (Frame(n, _read_image(p), p) for n, p in zip(names, files)), len(files))
+        return folder_source(path, stride, max_frames)
     if path.suffix.lower() in IMAGE_EXTS:
-        return _Input("image", iter([Frame(path.stem, _read_image(path), path)]), 1)
+        return image_source(path)
     if not _is_video(path):
         raise DataFormatError(path, "input", f"neither an image ({', '.join(IMAGE_EXTS)}) nor a video OpenCV can read")
+    return video_source(path, stride, max_frames)
+
+
+def image_source(path: Path) -> _Input:
+    """One image file: one :class:`Frame` named after its stem."""
+    return _Input("image", iter([Frame(path.stem, _read_image(path), path)]), 1)
+
+
+def folder_source(path: Path, stride: int = 1, max_frames: int | None = None) -> _Input:
+    """The images of a folder, sorted by file name, every ``stride``-th, at most ``max_frames`` (read lazily)."""
+    files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTS)
+    if not files:
+        raise ValueError(f"{path}: no images ({', '.join(IMAGE_EXTS)}) in this folder")
+    files = files[::stride][:max_frames]
+    names = _image_names(files)
+    return _Input("folder", (Frame(n, _read_image(p), p) for n, p in zip(names, files)), len(files))
+
+
+def video_source(path: Path, stride: int = 1, max_frames: int | None = None) -> _Input:
+    """The frames of a video, every ``stride``-th, at most ``max_frames``, named ``{stem}_{index:06d}`` (decoded lazily)."""
+    from ..io.video import iter_video_frames, open_video
+
     cv2 = _cv2()
     cap = open_video(path)  # raises, naming the file, when OpenCV cannot open it
     try:
@@ -252,43 +278,6 @@ class _VideoOut:
             self.tmp.unlink(missing_ok=True)
 
 
-def plot_bev(footprints: list[tuple[str, np.ndarray]], cameras: list[np.ndarray], path, title: str = "") -> None:
-    """Top view (world x, y): footprints ``(type, (4, 2) corners)`` coloured by type, cameras' feet as triangles."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.collections import PolyCollection
-    from matplotlib.figure import Figure
-
-    from ..viz import TYPE_COLORS
-
-    fig = Figure(figsize=(6, 8), layout="constrained")
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    alpha = float(np.clip(30.0 / max(len(footprints), 1), 0.05, 0.6))
-    pts = [np.zeros((0, 2))]
-    for name in dict.fromkeys(n for n, _ in footprints):
-        polys = np.stack([c for n, c in footprints if n == name])
-        rgb = np.array(TYPE_COLORS.get(name, (255, 255, 0))) / 255.0
-        ax.add_collection(PolyCollection(polys, facecolors=[(*rgb, alpha)], edgecolors=[(*rgb, min(1.0, 2 * alpha))],
-                                         linewidths=0.6, label=f"{name} ({len(polys)})"))
-        pts.append(polys.reshape(-1, 2))
-    cams = np.array([c[:2] for c in cameras]).reshape(-1, 2) if cameras else np.zeros((1, 2))
-    ax.plot(cams[:, 0], cams[:, 1], "k^", ms=9, label="camera")
-    span = np.concatenate(pts + [cams])
-    ax.set_xlim(span[:, 0].min() - 5, span[:, 0].max() + 5)
-    ax.set_ylim(span[:, 1].min() - 5, span[:, 1].max() + 5)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x across the road (m)")
-    ax.set_ylabel("y along the road (m)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
-    ax.set_title(title or "detections, top view")
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    write_bytes_atomic(path, buf.getvalue())
-
-
 def detection_records(frame: str, det) -> list[dict]:
     """The JSON-lines records of one frame's detections (pixels of the original image, metres)."""
     names = det.names
@@ -296,6 +285,146 @@ def detection_records(frame: str, det) -> list[dict]:
              "centroid2d": det.centroid2d[i].tolist(), "vertex2d": det.vertex2d[i].tolist(),
              "center3d": det.center3d[i].tolist(), "dims": det.dims[i].tolist(), "box3d": det.box3d[i].tolist()}
             for i in range(len(det))]
+
+
+# --------------------------------------------------------------------------- output writers
+class OutputWriter:
+    """One kind of output of :func:`predict`. Subclasses override what they need.
+
+    ``camera`` is called once for each new calibration (before the frames that
+    use it), ``frame`` for each frame with its detections (in input order),
+    ``finish`` once at the end, after the run's open files are closed.
+    """
+
+    def camera(self, cam, calib_name: str) -> None:
+        """A new camera ``cam`` (:class:`~centerloc3d.geometry.CameraModel`) named ``calib_name``."""
+
+    def frame(self, frame: Frame, cam, calib_name: str, det) -> None:
+        """One frame and its :class:`~centerloc3d.decode.Detections` (pixels of the original image, metres)."""
+
+    def finish(self, title: str) -> None:
+        """The run is over (``title``: one line describing it)."""
+
+
+class SvldWriter(OutputWriter):
+    """``JPEGImages/``, ``Annotations/`` and ``Calib/``: the output folder as an SVLD-3D root."""
+
+    def __init__(self, out: Path):
+        self.out = out
+
+    def camera(self, cam, calib_name):
+        from ..io.svld3d import write_calibration
+
+        write_calibration(cam, self.out / "Calib" / f"{calib_name}.xml")
+
+    def frame(self, frame, cam, calib_name, det):
+        from ..decode import detections_to_annotation
+        from ..io.svld3d import write_annotation
+        from ..io.video import write_image_atomic
+
+        h, w = frame.image.shape[:2]
+        image_file = self.out / "JPEGImages" / f"{frame.name}.jpg"
+        if frame.source is not None and frame.source.suffix.lower() in (".jpg", ".jpeg"):
+            write_bytes_atomic(image_file, frame.source.read_bytes())
+        else:
+            write_image_atomic(image_file, np.ascontiguousarray(frame.image[..., ::-1]), jpeg_quality=95)
+        ann = detections_to_annotation(det, f"JPEGImages/{frame.name}.jpg", f"Calib/{calib_name}.xml", (w, h, 3), cam.P)
+        write_annotation(ann, self.out / "Annotations" / f"{frame.name}.xml")
+
+
+class JsonlWriter(OutputWriter):
+    """``detections.jsonl``: one JSON object per detection (:func:`detection_records`), renamed into place at the end."""
+
+    def __init__(self, stack: ExitStack, path: Path):
+        tmp = stack.enter_context(_atomic_after_mkdir(path))
+        self.file = stack.enter_context(open(tmp, "w", encoding="utf-8", newline="\n"))
+
+    def frame(self, frame, cam, calib_name, det):
+        for rec in detection_records(frame.name, det):
+            self.file.write(json.dumps(rec) + "\n")
+
+
+class PictureWriter(OutputWriter):
+    """Annotated frames: ``vis/{frame}.jpg``, or with ``video_fps`` one ``annotated.mp4`` (frames resized to the first's size)."""
+
+    def __init__(self, out: Path, stack: ExitStack, video_fps: float | None = None):
+        self.out, self.stack, self.video_fps = out, stack, video_fps
+        self.video: _VideoOut | None = None
+
+    def frame(self, frame, cam, calib_name, det):
+        from ..io.video import write_image_atomic
+
+        picture = draw_detections(frame.image, det)
+        if self.video_fps is None:
+            write_image_atomic(self.out / "vis" / f"{frame.name}.jpg", np.ascontiguousarray(picture[..., ::-1]), jpeg_quality=90)
+            return
+        h, w = frame.image.shape[:2]
+        if self.video is None:
+            self.video = self.stack.enter_context(_closing_video(_VideoOut(self.out, self.video_fps, (w, h))))
+        if (w, h) != self.video.size:
+            picture = _cv2().resize(picture, self.video.size, interpolation=_cv2().INTER_AREA)
+        self.video.write(picture)
+
+
+class BevWriter(OutputWriter):
+    """``bev.png``: the footprints of all detections of all frames and the cameras' feet
+    (:func:`centerloc3d.metrics.plots.plot_detections_bev`)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.footprints: list[tuple[str, np.ndarray]] = []
+        self.camera_feet: list[np.ndarray] = []
+
+    def camera(self, cam, calib_name):
+        self.camera_feet.append(cam.center)
+
+    def frame(self, frame, cam, calib_name, det):
+        from ..geometry import box_corners_bev
+
+        if len(det):
+            self.footprints.extend(zip(det.names, box_corners_bev(det.box3d)))
+
+    def finish(self, title):
+        from ..metrics.plots import plot_detections_bev
+
+        plot_detections_bev(self.footprints, self.camera_feet, self.path, title)
+
+
+@dataclass
+class _Tally:
+    """Running totals of a prediction job."""
+
+    frames: int = 0
+    detections: int = 0
+    network_seconds: float = 0.0
+    batch_times: list = field(default_factory=list)
+
+
+def _run_batch(predictor, pending: list, writers: list[OutputWriter], tally: _Tally, bar) -> None:
+    """Run the network on ``pending`` ``(frame, camera, calib name)`` triples, hand each result to every writer, clear it."""
+    if not pending:
+        return
+    dets = predictor([f.image for f, _, _ in pending], [cam.P for _, cam, _ in pending])
+    tally.network_seconds += predictor.last_seconds
+    tally.batch_times.append((len(pending), predictor.last_seconds))
+    for (frame, cam, calib_name), det in zip(pending, dets):
+        for writer in writers:
+            writer.frame(frame, cam, calib_name, det)
+        tally.frames += 1
+        tally.detections += len(det)
+        bar.update(1)
+        bar.set_postfix(det=tally.detections, refresh=False)
+    pending.clear()
+
+
+def _load_predictor(checkpoint: Path, device, K, score_threshold):
+    """The :class:`~centerloc3d.engine.inference.Predictor` of ``checkpoint`` (device default: CUDA when present, else CPU)."""
+    import torch
+
+    from .inference import Predictor
+
+    dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
+    return Predictor.from_checkpoint(checkpoint, device=dev, K=K, score_threshold=score_threshold)
 
 
 # --------------------------------------------------------------------------- the job
@@ -349,68 +478,13 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
 
     from tqdm import tqdm
 
-    from ..decode import detections_to_annotation
-    from ..io.svld3d import write_annotation, write_calibration
-    from ..io.video import write_image_atomic
-
-    state = {"predictor": None, "frames": 0, "detections": 0, "net": 0.0, "video": None, "times": []}
-    footprints: list[tuple[str, np.ndarray]] = []
-    camera_feet: list[np.ndarray] = []
-    cv2 = _cv2()
-
-    def load_predictor():
-        import torch
-
-        from .inference import Predictor
-
-        dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
-        return Predictor.from_checkpoint(checkpoint, device=dev, K=K, score_threshold=score_threshold)
-
-    def flush(pending, jsonl):
-        if not pending:
-            return
-        predictor = state["predictor"]
-        dets = predictor([f.image for f, _, _ in pending], [cam.P for _, cam, _ in pending])
-        state["net"] += predictor.last_seconds
-        state["times"].append((len(pending), predictor.last_seconds))
-        from ..geometry import box_corners_bev
-
-        for (frame, cam, calib_name), det in zip(pending, dets):
-            h, w = frame.image.shape[:2]
-            image_file = out / "JPEGImages" / f"{frame.name}.jpg"
-            if frame.source is not None and frame.source.suffix.lower() in (".jpg", ".jpeg"):
-                write_bytes_atomic(image_file, frame.source.read_bytes())
-            else:
-                write_image_atomic(image_file, np.ascontiguousarray(frame.image[..., ::-1]), jpeg_quality=95)
-            ann = detections_to_annotation(det, f"JPEGImages/{frame.name}.jpg", f"Calib/{calib_name}.xml", (w, h, 3), cam.P)
-            write_annotation(ann, out / "Annotations" / f"{frame.name}.xml")
-            for rec in detection_records(frame.name, det):
-                jsonl.write(json.dumps(rec) + "\n")
-            picture = draw_detections(frame.image, det)
-            if as_video:
-                if state["video"] is None:
-                    fps = (source.fps or 25.0) / stride
-                    state["video"] = stack.enter_context(_closing_video(_VideoOut(out, max(fps, 1.0), (w, h))))
-                if (w, h) != state["video"].size:
-                    picture = cv2.resize(picture, state["video"].size, interpolation=cv2.INTER_AREA)
-                state["video"].write(picture)
-            else:
-                write_image_atomic(out / "vis" / f"{frame.name}.jpg", np.ascontiguousarray(picture[..., ::-1]), jpeg_quality=90)
-            if len(det):
-                corners = box_corners_bev(det.box3d)
-                footprints.extend(zip(det.names, corners))
-            state["frames"] += 1
-            state["detections"] += len(det)
-            bar.update(1)
-            bar.set_postfix(det=state["detections"], refresh=False)
-        pending.clear()
-
     # the first frame is read and its camera checked before anything is written (a size mismatch writes nothing)
     frames = iter(source.frames)
     first = next(frames)
     cameras.get(first.image.shape[1::-1], first.name)
     frames = itertools.chain([first], frames)
-    state["predictor"] = load_predictor()  # a bad checkpoint fails here, before anything is written
+    predictor = _load_predictor(checkpoint, device, K, score_threshold)  # a bad checkpoint fails here, before anything is written
+    tally = _Tally()
     written_calibs: set[str] = set()
     interrupted = False
     pending: list = []
@@ -418,31 +492,33 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
                disable=not progress or source.kind == "image")
     try:
         with ExitStack() as stack:
-            jsonl_tmp = stack.enter_context(_atomic_after_mkdir(out / "detections.jsonl"))
-            jsonl = stack.enter_context(open(jsonl_tmp, "w", encoding="utf-8", newline="\n"))
+            video_fps = max((source.fps or 25.0) / stride, 1.0) if as_video else None
+            pictures = PictureWriter(out, stack, video_fps)
+            # called in this order for every frame: image + XML, JSON lines, annotated picture, top view
+            writers = [SvldWriter(out), JsonlWriter(stack, out / "detections.jsonl"), pictures, BevWriter(out / "bev.png")]
             try:
                 for frame in frames:
                     h, w = frame.image.shape[:2]
                     cam, calib_name = cameras.get((w, h), frame.name)
                     if calib_name not in written_calibs:
-                        write_calibration(cam, out / "Calib" / f"{calib_name}.xml")
-                        camera_feet.append(cam.center)
+                        for writer in writers:
+                            writer.camera(cam, calib_name)
                         written_calibs.add(calib_name)
                     pending.append((frame, cam, calib_name))
                     if len(pending) >= batch:
-                        flush(pending, jsonl)
-                flush(pending, jsonl)
+                        _run_batch(predictor, pending, writers, tally, bar)
+                _run_batch(predictor, pending, writers, tally, bar)
             except KeyboardInterrupt:  # Ctrl-C on a long video: keep (and close properly) what is done
                 interrupted = True
                 pending.clear()
     finally:
         bar.close()
-    title = f"{state['frames']} frames, {state['detections']} detections ({Path(input_path).name})"
-    plot_bev(footprints, camera_feet, out / "bev.png", title)
-    video = state["video"].path if state["video"] is not None else None
-    return PredictResult(out_dir=out, kind=source.kind, frames=state["frames"], detections=state["detections"],
-                         network_seconds=state["net"], total_seconds=time.perf_counter() - t_start,
-                         batch_times=state["times"], video_path=video, interrupted=interrupted,
+    for writer in writers:
+        writer.finish(f"{tally.frames} frames, {tally.detections} detections ({Path(input_path).name})")
+    video = pictures.video.path if pictures.video is not None else None
+    return PredictResult(out_dir=out, kind=source.kind, frames=tally.frames, detections=tally.detections,
+                         network_seconds=tally.network_seconds, total_seconds=time.perf_counter() - t_start,
+                         batch_times=tally.batch_times, video_path=video, interrupted=interrupted,
                          files={"jsonl": out / "detections.jsonl", "bev": out / "bev.png"})
 
 

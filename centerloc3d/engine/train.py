@@ -74,7 +74,8 @@ def build_datasets(cfg: TrainConfig, allow_shared_val: bool = False):
     ``allow_shared_val`` (benchmarks that only time steps on one small folder).
     """
     d = cfg.data
-    common = dict(input_size=d.input_size, resize=d.resize, max_objects=d.max_objects, centroid=d.centroid, seed=cfg.seed)
+    common = dict(input_size=d.input_size, resize=d.resize, crop=d.crop, max_objects=d.max_objects, centroid=d.centroid,
+                  seed=cfg.seed)
     train = SVLD3DDataset(_sources(d.train), augment=cfg.augment.to_augment(), **common)
     if d.val:
         val = SVLD3DDataset(_sources(d.val), augment=None, **common)
@@ -462,7 +463,8 @@ class Trainer:
             images, targets, _ = collate([self.val_ds[i] for i in range(n)])
             out = self.model(images.to(self.device).to(memory_format=self.memory_format))
             dets = decode({k: v.float() for k, v in out.items()}, targets["P"], torch.eye(3).expand(n, 3, 3),
-                          K=self.cfg.eval.K, score_threshold=self.cfg.eval.score_threshold)
+                          K=self.cfg.eval.K, score_threshold=self.cfg.eval.score_threshold,
+                          one_class_per_peak=self.cfg.eval.one_class_per_peak)
         self.model.train()
         for i in range(n):
             picture = draw_prediction_vs_truth(images[i], targets, i, dets[i], self.cfg.data.input_size)

@@ -12,11 +12,11 @@ from .boxes import (
     project_box,
     projected_center,
 )
-from .camera import CameraModel, angles_from_rotation, as_camera, rotation_matrix
+from .camera import CameraModel, angles_from_rotation, as_camera, road_vanishing_point_angles, rotation_matrix
 from .projection import array_module, backproject_points, project_points, transform_projection
 
 __all__ = [
-    "CameraModel", "rotation_matrix", "angles_from_rotation", "as_camera",
+    "CameraModel", "rotation_matrix", "angles_from_rotation", "as_camera", "road_vanishing_point_angles",
     "project_points", "backproject_points", "transform_projection", "array_module",
     "box_vertices", "box_from_base_point", "boxes_from_vertices", "box_2d", "projected_center",
     "box_corners_bev", "perspective_from_center", "perspective_sign", "project_box",

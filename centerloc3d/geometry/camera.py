@@ -54,6 +54,35 @@ def angles_from_rotation(R: np.ndarray) -> tuple[float, float, float]:
     return tilt, pan, roll
 
 
+def road_vanishing_point_angles(vanishing_point, focal: float, principal_point, roll: float = 0.0) -> tuple[float, float]:
+    """``(tilt, pan)`` (rad) of the camera whose road vanishing point (direction +y) is ``vanishing_point``.
+
+    Args:
+        vanishing_point: ``(2,)`` pixels.
+        focal: focal length (px), > 0.
+        principal_point: ``(2,)`` pixels.
+        roll: the camera's roll (rad); it is undone first.
+
+    With ``(u0, v0)`` the vanishing point relative to the principal point (roll
+    undone), the camera model gives ``u0 = -f tan(pan) / cos(tilt)`` and
+    ``v0 = -f tan(tilt)``, hence ``tilt = atan(-v0 / f)`` and
+    ``pan = atan(-u0 cos(tilt) / f)``. A point at or below the principal
+    point (``v0 >= 0``) gives ``tilt <= 0``: a camera that does not look down.
+    """
+    d = np.asarray(vanishing_point, dtype=np.float64).reshape(2) - np.asarray(principal_point, dtype=np.float64).reshape(2)
+    u0, v0 = d
+    if roll:
+        cr, sr = math.cos(roll), math.sin(roll)
+        u0, v0 = cr * d[0] + sr * d[1], -sr * d[0] + cr * d[1]  # the roll undone
+    tilt = math.atan(-v0 / focal)
+    pan = math.atan(-u0 * math.cos(tilt) / focal)
+    return tilt, pan
+
+
+#: the fields that define a paper-form camera (the arguments of ``CameraModel(...)``)
+CAMERA_PARAMETERS = ("focal", "tilt", "pan", "height", "image_size", "principal_point", "roll")
+
+
 @dataclass(frozen=True)
 class CameraModel:
     """A calibrated roadside camera.
@@ -180,6 +209,36 @@ class CameraModel:
         n = up if up[2] >= 0 else -up
         height = scale * abs(float(np.dot(n, np.append(pp, 0.0))) + BRNO_ROAD_PLANE_OFFSET)
         return cls(f, tilt, pan, height, image_size, tuple(pp), roll)
+
+    @classmethod
+    def from_road_vanishing_point(cls, vanishing_point, focal: float, height: float, image_size,
+                                  principal_point=None, roll: float = 0.0) -> "CameraModel":
+        """The camera of ``focal`` (px), ``height`` (m) and ``roll`` (rad) whose road vanishing point is ``vanishing_point``.
+
+        ``vanishing_point`` is ``(2,)`` pixels; tilt and pan follow from it
+        (:func:`road_vanishing_point_angles`). ``principal_point`` defaults to
+        the image centre. Invalid fields raise ValueError as the constructor does.
+        """
+        size = _image_size(image_size)
+        pp = (size[0] / 2.0, size[1] / 2.0) if principal_point is None else principal_point
+        tilt, pan = road_vanishing_point_angles(vanishing_point, _check_finite("focal", focal), pp, roll)
+        return cls(focal, tilt, pan, height, size, pp, roll)
+
+    def replace(self, **changes) -> "CameraModel":
+        """A copy of this paper-form camera with some fields changed, e.g. ``camera.replace(height=7.5)``.
+
+        Keys: ``focal, tilt, pan, height, image_size, principal_point, roll``
+        (units as in the constructor). The principal point is kept as it is
+        when only ``image_size`` changes. Raises ValueError for an unknown key,
+        an invalid value, or a camera that wraps a general matrix.
+        """
+        self._require_parameters("replace")
+        unknown = sorted(set(changes) - set(CAMERA_PARAMETERS))
+        if unknown:
+            raise ValueError(f"CameraModel.replace: unknown field(s) {', '.join(unknown)} (known: {', '.join(CAMERA_PARAMETERS)})")
+        fields = {name: getattr(self, name) for name in CAMERA_PARAMETERS}
+        fields.update(changes)
+        return CameraModel(**fields)
 
     # ------------------------------------------------------------------ geometry
     @property

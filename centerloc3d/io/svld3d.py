@@ -20,10 +20,11 @@ from typing import Iterator
 
 import numpy as np
 
+from ..constants import CLASS_NAMES
 from ..geometry import CameraModel
 from .files import DataFormatError, parse_xml, resolve_in_root, write_text_atomic
 
-TYPES = ("Car", "Truck", "Bus")
+TYPES = CLASS_NAMES  # the values of the ``type`` tag
 IMAGES, ANNOTATIONS, CALIB, IMAGESETS = "JPEGImages", "Annotations", "Calib", "ImageSets/Main"
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:nan|inf)"
 
@@ -255,7 +256,7 @@ def write_calibration(camera: CameraModel, path) -> None:
 
 # --------------------------------------------------------------------------- flat lists
 FLAT_FIELDS = 29
-CLASS_NAMES = {0: "Car", 1: "Truck", 2: "Bus"}
+FLAT_CLASSES = dict(enumerate(CLASS_NAMES))  # class number of the flat lists -> type: {0: "Car", 1: "Truck", 2: "Bus"}
 
 
 def read_flat_list(path) -> Iterator[tuple[str, str, list[ObjectLabel]]]:
@@ -287,9 +288,9 @@ def read_flat_list(path) -> Iterator[tuple[str, str, list[ObjectLabel]]]:
                 if not np.all(np.isfinite(v)):
                     raise DataFormatError(path, where, "non-finite value")
                 cls = int(v[4])
-                if cls not in CLASS_NAMES or v[4] != cls:
+                if cls not in FLAT_CLASSES or v[4] != cls:
                     raise DataFormatError(path, where + " class", f"must be 0, 1 or 2, got {v[4]}")
-                objects.append(ObjectLabel(type=CLASS_NAMES[cls], bbox2d=v[0:4], vertex2d=v[7:23].reshape(8, 2),
+                objects.append(ObjectLabel(type=FLAT_CLASSES[cls], bbox2d=v[0:4], vertex2d=v[7:23].reshape(8, 2),
                                            dims=v[23:26], perspective="right" if v[26] == 1 else "left",
                                            base_point=v[27:29], vertex3d=None, centroid2d=v[5:7]))
             yield parts[0], parts[1], objects
@@ -297,7 +298,7 @@ def read_flat_list(path) -> Iterator[tuple[str, str, list[ObjectLabel]]]:
 
 def flat_list_line(image_path: str, calib_path: str, objects: list[ObjectLabel]) -> str:
     """One line of an official flat list."""
-    cls = {v: k for k, v in CLASS_NAMES.items()}
+    cls = {v: k for k, v in FLAT_CLASSES.items()}
     objs = []
     for o in objects:
         nums = [*o.bbox2d, cls[o.type], *o.centroid2d, *np.asarray(o.vertex2d).reshape(-1), *o.dims,

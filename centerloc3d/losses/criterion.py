@@ -6,6 +6,7 @@ from typing import Mapping
 import torch
 from torch import nn
 
+from ..constants import OUTPUT_STRIDE
 from .ciou import ciou_loss, vertices_to_rect
 from .focal import focal_loss
 from .regression import L1_NORMALIZATIONS, gather_feature, masked_l1
@@ -13,7 +14,7 @@ from .reprojection import reprojection_loss
 
 LOSS_NAMES = ("heatmap", "offset", "vertex", "size", "reprojection", "ciou")
 PAPER_WEIGHTS = {"heatmap": 1.0, "offset": 1.0, "vertex": 0.1, "size": 0.1, "reprojection": 0.1, "ciou": 1.0}
-STRIDE = 4
+STRIDE = OUTPUT_STRIDE  # the name this module has always exported
 
 
 def input_size_per_image(input_size, batch: int, like: torch.Tensor) -> torch.Tensor:
@@ -53,10 +54,13 @@ class CenterLoc3DLoss(nn.Module):
             computed without gradient (it only shifts the total).
         l1_normalization: ``'object'`` or ``'element'`` (see :func:`masked_l1`).
         focal_alpha, focal_beta: focal loss exponents.
+        class_weights: per-class weights of the heatmap's peaks (one per class, default all 1; see
+            :func:`focal_loss`): >1 for a rare class so that its channel learns to fire.
     """
 
     def __init__(self, *, weights: Mapping[str, float] | None = None, official: bool = False,
-                 l1_normalization: str = "object", focal_alpha: float = 2.0, focal_beta: float = 4.0):
+                 l1_normalization: str = "object", focal_alpha: float = 2.0, focal_beta: float = 4.0,
+                 class_weights=None):
         super().__init__()
         unknown = sorted(set(weights or {}) - set(LOSS_NAMES))
         if unknown:
@@ -67,13 +71,21 @@ class CenterLoc3DLoss(nn.Module):
         self.official = bool(official)
         self.l1_normalization = l1_normalization
         self.focal_alpha, self.focal_beta = float(focal_alpha), float(focal_beta)
+        if class_weights is not None:
+            try:
+                class_weights = [float(v) for v in class_weights]
+            except (TypeError, ValueError):
+                raise ValueError(f"CenterLoc3DLoss: class_weights must be a list of numbers, got {class_weights!r}") from None
+            if not class_weights or any(not (v > 0 and v < float("inf")) for v in class_weights):
+                raise ValueError(f"CenterLoc3DLoss: class_weights must be positive and finite, got {class_weights}")
+        self.class_weights = class_weights
 
     @classmethod
     def from_config(cls, cfg: Mapping | None) -> "CenterLoc3DLoss":
         """Build from the YAML ``loss`` section: keys ``weights`` (mapping), ``official``,
-        ``l1_normalization``, ``focal_alpha``, ``focal_beta``. Unknown keys raise ``ValueError``."""
+        ``l1_normalization``, ``focal_alpha``, ``focal_beta``, ``class_weights``. Unknown keys raise ``ValueError``."""
         cfg = dict(cfg or {})
-        allowed = ("weights", "official", "l1_normalization", "focal_alpha", "focal_beta")
+        allowed = ("weights", "official", "l1_normalization", "focal_alpha", "focal_beta", "class_weights")
         for key in cfg:
             if key not in allowed:
                 raise ValueError(f"loss config: unknown key '{key}' (expected: {', '.join(allowed)})")
@@ -82,7 +94,8 @@ class CenterLoc3DLoss(nn.Module):
         return cls(**cfg)
 
     def extra_repr(self) -> str:
-        return f"weights={self.weights}, official={self.official}, l1_normalization={self.l1_normalization!r}"
+        return (f"weights={self.weights}, official={self.official}, l1_normalization={self.l1_normalization!r}, "
+                f"class_weights={self.class_weights}")
 
     def forward(self, outputs: Mapping[str, torch.Tensor], targets: Mapping) -> tuple[torch.Tensor, dict]:
         """Returns ``(total, {name: detached scalar for each term and 'total'})``."""
@@ -92,7 +105,8 @@ class CenterLoc3DLoss(nn.Module):
         mask = targets["mask"].to(heat.dtype)
         k = ind.shape[1]
         norm = self.l1_normalization
-        losses = {"heatmap": focal_loss(heat, targets["heatmap"], self.focal_alpha, self.focal_beta)}
+        losses = {"heatmap": focal_loss(heat, targets["heatmap"], self.focal_alpha, self.focal_beta,
+                                        class_weights=self.class_weights)}
 
         offset = gather_feature(outputs["offset"], ind)
         vertex = gather_feature(outputs["vertex"], ind)

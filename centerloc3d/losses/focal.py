@@ -5,16 +5,18 @@ import torch
 
 
 def focal_loss(pred: torch.Tensor, gt: torch.Tensor, alpha: float = 2.0, beta: float = 4.0,
-               eps: float = 1e-6) -> torch.Tensor:
+               eps: float = 1e-6, class_weights=None) -> torch.Tensor:
     """Penalty-reduced pixel-wise focal loss (CornerNet eq. 1, CenterNet, paper section 3.3).
 
     With ``p`` the predicted probability and ``y`` the Gaussian-splatted target::
 
         pos (y == 1):  -(1 - p)^alpha log(p)
         neg (y < 1):   -(1 - y)^beta p^alpha log(1 - p)
-        loss = (sum pos + sum neg) / max(number of positives, 1)
+        loss = (sum w_c pos + sum neg) / max(number of positives, 1)
 
-    so with no positive the loss is the (finite) negative part alone.
+    so with no positive the loss is the (finite) negative part alone. ``w_c`` (default 1) weights the
+    peaks of class ``c``: a rare class's few peaks are otherwise outweighed by the negatives of its
+    channel everywhere else (its scores stay low and it is never detected).
 
     Args:
         pred: ``(B, C, h, w)`` probabilities (after the sigmoid); clamped to
@@ -23,6 +25,7 @@ def focal_loss(pred: torch.Tensor, gt: torch.Tensor, alpha: float = 2.0, beta: f
         alpha: focusing exponent on the prediction (2 in the paper).
         beta: exponent of the penalty reduction around the peaks (4 in the paper).
         eps: clamp for the probabilities.
+        class_weights: ``(C,)`` weights of the positive term per class, or None (all 1).
 
     Returns:
         Scalar tensor.
@@ -36,6 +39,11 @@ def focal_loss(pred: torch.Tensor, gt: torch.Tensor, alpha: float = 2.0, beta: f
     pos = gt.eq(1).to(p.dtype)
     neg = 1.0 - pos
     pos_loss = torch.log(p) * torch.pow(1.0 - p, alpha) * pos
+    if class_weights is not None:
+        w = torch.as_tensor(class_weights, dtype=p.dtype, device=p.device)
+        if w.shape != (p.shape[1],):
+            raise ValueError(f"focal_loss: class_weights needs one weight per class ({p.shape[1]}), got shape {tuple(w.shape)}")
+        pos_loss = pos_loss * w[None, :, None, None]
     neg_loss = torch.log(1.0 - p) * torch.pow(p, alpha) * torch.pow(1.0 - gt, beta) * neg
     num_pos = pos.sum().clamp_min(1.0)
     return -(pos_loss.sum() + neg_loss.sum()) / num_pos

@@ -1,7 +1,7 @@
 """Intersection over union of 3D boxes (exact for any yaw), their ground footprints and 2D rectangles.
 
 3D boxes are ``(x, y, z_centre, l, w, h, yaw)`` in metres and radians
-(DESIGN.md section 3): ``l`` along the heading, yaw 0 heads along +y, a
+(docs/architecture.md "One box"): ``l`` along the heading, yaw 0 heads along +y, a
 positive yaw turns the heading counter-clockwise seen from above (from +y
 toward -x): heading = ``(-sin yaw, cos yaw)``. Footprints come from
 :func:`centerloc3d.geometry.box_corners_bev` (same convention, corners

@@ -68,6 +68,14 @@ def plot_dimension_errors(rows, path) -> None:
                         "Dimension error vs distance from the camera")
 
 
+def _top_view_axes(ax, adjustable=None) -> None:
+    """World top view: equal scales, x across and y along the road (m), a light grid."""
+    ax.set_aspect("equal", adjustable=adjustable)
+    ax.set_xlabel("x across the road (m)")
+    ax.set_ylabel("y along the road (m)")
+    ax.grid(alpha=0.3)
+
+
 def _footprints(ax, boxes, color, fill, label):
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
     for k, corners in enumerate(box_corners_bev(boxes) if len(boxes) else []):
@@ -95,10 +103,7 @@ def plot_bev(bev, rows, path) -> None:
     pad = 5.0 + (pts[:, 3].max() if len(pts) else 0.0)
     ax.set_xlim(span[:, 0].min() - pad, span[:, 0].max() + pad)
     ax.set_ylim(span[:, 1].min() - pad, span[:, 1].max() + pad)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x across the road (m)")
-    ax.set_ylabel("y along the road (m)")
-    ax.grid(alpha=0.3)
+    _top_view_axes(ax)
     ax2 = fig.add_subplot(1, 2, 2)
     if rows:
         g = np.array([[r["x_gt"], r["y_gt"]] for r in rows])
@@ -111,10 +116,41 @@ def plot_bev(bev, rows, path) -> None:
         ax2.text(0.5, 0.5, "no matched objects", ha="center", va="center", transform=ax2.transAxes)
     ax2.plot([0], [0], "k^", ms=8)
     ax2.set_title("matched centres, all images")
-    ax2.set_aspect("equal", adjustable="datalim")
-    ax2.set_xlabel("x across the road (m)")
-    ax2.set_ylabel("y along the road (m)")
-    ax2.grid(alpha=0.3)
+    _top_view_axes(ax2, adjustable="datalim")
+    _save(fig, path)
+
+
+def plot_detections_bev(footprints: list[tuple[str, np.ndarray]], cameras: list[np.ndarray], path, title: str = "") -> None:
+    """Top view (world x, y) of detections without truth (``centerloc3d predict``'s ``bev.png``).
+
+    Args:
+        footprints: ``[(type, (4, 2) corners (m))]``, coloured by type (:data:`centerloc3d.viz.TYPE_COLORS`).
+        cameras: ``(3,)`` camera centres (m); their feet are drawn as triangles.
+        path: the PNG written.
+        title: the plot's title (default ``'detections, top view'``).
+    """
+    from matplotlib.collections import PolyCollection
+
+    from ..viz import TYPE_COLORS
+
+    fig = Figure(figsize=(6, 8), layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    alpha = float(np.clip(30.0 / max(len(footprints), 1), 0.05, 0.6))
+    pts = [np.zeros((0, 2))]
+    for name in dict.fromkeys(n for n, _ in footprints):
+        polys = np.stack([c for n, c in footprints if n == name])
+        rgb = np.array(TYPE_COLORS.get(name, (255, 255, 0))) / 255.0
+        ax.add_collection(PolyCollection(polys, facecolors=[(*rgb, alpha)], edgecolors=[(*rgb, min(1.0, 2 * alpha))],
+                                         linewidths=0.6, label=f"{name} ({len(polys)})"))
+        pts.append(polys.reshape(-1, 2))
+    cams = np.array([c[:2] for c in cameras]).reshape(-1, 2) if cameras else np.zeros((1, 2))
+    ax.plot(cams[:, 0], cams[:, 1], "k^", ms=9, label="camera")
+    span = np.concatenate(pts + [cams])
+    ax.set_xlim(span[:, 0].min() - 5, span[:, 0].max() + 5)
+    ax.set_ylim(span[:, 1].min() - 5, span[:, 1].max() + 5)
+    _top_view_axes(ax, adjustable="datalim")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title(title or "detections, top view")
     _save(fig, path)
 
 

@@ -2,7 +2,7 @@
 
 Input: per-image lists ``detections`` and ``truths`` of dicts of NumPy arrays,
 
-- ``'boxes3d'`` ``(N, 7)`` ``(x, y, z_centre, l, w, h, yaw)`` (m, rad; DESIGN.md section 3),
+- ``'boxes3d'`` ``(N, 7)`` ``(x, y, z_centre, l, w, h, yaw)`` (m, rad; docs/architecture.md "One box"),
 - ``'boxes2d'`` ``(N, 4)`` ``(left, top, width, height)`` (px, the enclosing rectangle),
 - ``'scores'`` ``(N,)`` (detections only), ``'cls'`` ``(N,)`` int (0 Car, 1 Truck, 2 Bus),
 
@@ -27,6 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..constants import CLASS_NAMES
 from .ap import average_precision, evaluate_ap
 from .iou import iou2d, iou3d
 from .localization import (
@@ -35,7 +36,7 @@ from .localization import (
     localization_precision,
 )
 
-DEFAULT_CLASS_NAMES = {0: "Car", 1: "Truck", 2: "Bus"}  # as centerloc3d.io.svld3d.CLASS_NAMES
+DEFAULT_CLASS_NAMES = dict(enumerate(CLASS_NAMES))  # {0: "Car", 1: "Truck", 2: "Bus"}
 AP_METHODS = ("11point", "all")
 LOC_DIM_KEYS = ("P_loc", "E_loc", "P_dim", "E_dim", "err_x", "err_y", "err_z", "err_l", "err_w", "err_h")
 

@@ -1,4 +1,4 @@
-"""The CenterLoc3D network (paper §3.3, DESIGN.md section 5).
+"""The CenterLoc3D network (paper §3.3, docs/architecture.md "The network").
 
     from centerloc3d.model import CenterLoc3D
     model = CenterLoc3D(backbone="resnet50")              # or CenterLoc3D.from_config(cfg["model"])

@@ -23,10 +23,17 @@ pretrained weights).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import partial
+from typing import Callable
+
 import torch
 from torch import nn
 
-__all__ = ["BasicBlock", "Bottleneck", "ResNetBackbone", "RESNET_SPECS", "build_resnet"]
+from .freeze import freeze_parameters
+
+__all__ = ["BasicBlock", "Bottleneck", "ResNetBackbone", "RESNET_SPECS", "build_resnet",
+           "BackboneSpec", "BACKBONES", "register_backbone", "build_backbone"]
 
 
 def _conv3x3(in_ch: int, out_ch: int, stride: int = 1) -> nn.Conv2d:
@@ -165,6 +172,57 @@ def build_resnet(name: str) -> ResNetBackbone:
         raise ValueError(f"unknown backbone {name!r} (expected one of {', '.join(RESNET_SPECS)})")
     block, layers = RESNET_SPECS[name]
     return ResNetBackbone(block, layers)
+
+
+# --------------------------------------------------------------------------- the registry
+@dataclass(frozen=True)
+class BackboneSpec:
+    """A backbone :class:`~centerloc3d.model.CenterLoc3D` can be built with (``backbone="name"``).
+
+    Attributes:
+        name: the name configs use (``model.backbone``).
+        build: ``() -> nn.Module``, randomly initialised; its ``forward(x (B, 3, H, W))``
+            returns ``(C3, C4, C5)`` at strides 8, 16, 32 and its ``out_channels``
+            is ``(c3, c4, c5)``.
+        key_layout: the parameter names of the pretrained ``state_dict`` files it
+            loads (:func:`~centerloc3d.model.load_backbone_weights`), e.g. ``"torchvision resnet"``.
+        ignored_prefixes: keys of such a file that are not part of the backbone
+            (its classifier), skipped on purpose when loading.
+        freeze: ``(backbone, frozen: bool) -> None``, the freezing rule of the
+            paper's schedule (:func:`~centerloc3d.model.freeze_backbone`).
+    """
+
+    name: str
+    build: Callable[[], nn.Module]
+    key_layout: str = "torchvision resnet"
+    ignored_prefixes: tuple[str, ...] = ("fc.",)
+    freeze: Callable[[nn.Module, bool], None] = freeze_parameters
+
+
+#: name -> spec, in registration order (what ``model.backbone`` may name)
+BACKBONES: dict[str, BackboneSpec] = {}
+
+
+def register_backbone(spec: BackboneSpec) -> BackboneSpec:
+    """Add ``spec`` to :data:`BACKBONES` (a new backbone is one call of this); a taken name raises ValueError."""
+    if spec.name in BACKBONES:
+        raise ValueError(f"backbone {spec.name!r} is already registered")
+    BACKBONES[spec.name] = spec
+    return spec
+
+
+def build_backbone(name: str) -> nn.Module:
+    """The registered backbone ``name``, randomly initialised; its spec is kept as ``.backbone_spec``."""
+    if name not in BACKBONES:
+        raise ValueError(f"unknown backbone {name!r} (expected one of {', '.join(BACKBONES)})")
+    spec = BACKBONES[name]
+    module = spec.build()
+    module.backbone_spec = spec
+    return module
+
+
+for _name in RESNET_SPECS:
+    register_backbone(BackboneSpec(_name, partial(build_resnet, _name)))
 
 
 # Re-exported for ``from centerloc3d.model.backbone import ...``; they live in their own files.

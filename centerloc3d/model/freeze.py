@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from torch import nn
 
-__all__ = ["freeze_backbone"]
+__all__ = ["freeze_backbone", "freeze_parameters"]
 
 
 def freeze_backbone(model: nn.Module, frozen: bool = True) -> nn.Module:
@@ -28,8 +28,15 @@ def freeze_backbone(model: nn.Module, frozen: bool = True) -> nn.Module:
         gradient) or rebuild it after unfreezing.
     """
     backbone = getattr(model, "backbone", model)
+    spec = getattr(backbone, "backbone_spec", None)  # set by centerloc3d.model.backbone.build_backbone
+    (freeze_parameters if spec is None else spec.freeze)(backbone, frozen)
+    return model
+
+
+def freeze_parameters(backbone: nn.Module, frozen: bool = True) -> None:
+    """The default freezing rule: every parameter's ``requires_grad``, and the backbone's ``frozen`` flag
+    (its ``train()`` keeps BatchNorm in eval mode while it is set)."""
     for p in backbone.parameters():
         p.requires_grad_(not frozen)
     backbone.frozen = bool(frozen)
     backbone.train(backbone.training)  # re-apply the BN rule to the current mode
-    return model

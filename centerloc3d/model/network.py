@@ -15,7 +15,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .backbone import RESNET_SPECS, build_resnet
+from ..constants import OUTPUT_STRIDE  # noqa: F401  (re-exported: the maps are H/4 x W/4)
+from .backbone import BACKBONES, build_backbone
 from .fusion import PAPER_FUSION_WEIGHTS, ScaleFusion
 from .heads import CenterLoc3DHeads
 from .neck import RetinaFPN
@@ -23,7 +24,6 @@ from .weights import load_backbone_weights
 
 __all__ = ["CenterLoc3D"]
 
-OUTPUT_STRIDE = 4
 INPUT_DIVISOR = 32
 
 
@@ -32,7 +32,8 @@ class CenterLoc3D(nn.Module):
 
     Args:
         num_classes: heatmap channels (3: car, truck, bus).
-        backbone: ``"resnet18" | "resnet34" | "resnet50"``.
+        backbone: a name of :data:`~centerloc3d.model.backbone.BACKBONES`
+            (``"resnet18" | "resnet34" | "resnet50"``; add one with ``register_backbone``).
         fusion_weights: five non-negative weights for P3..P7.
         learnable_fusion: learn the fusion weights (softmax-normalised).
         fpn_channels: pyramid width (256, RetinaNet's).
@@ -57,7 +58,7 @@ class CenterLoc3D(nn.Module):
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         self.num_classes = num_classes
         self.backbone_name = backbone
-        self.backbone = build_resnet(backbone)
+        self.backbone = build_backbone(backbone)
         self.fpn = RetinaFPN(self.backbone.out_channels, fpn_channels)
         self.fusion = ScaleFusion(fpn_channels, fused_channels, fusion_weights, learnable_fusion, upsample)
         self.heads = CenterLoc3DHeads(fused_channels, num_classes, head_channels)
@@ -83,8 +84,8 @@ class CenterLoc3D(nn.Module):
         pretrained = cfg.pop("pretrained", None)
         if "fusion_weights" in cfg:
             cfg["fusion_weights"] = tuple(cfg["fusion_weights"])
-        if cfg.get("backbone", "resnet50") not in RESNET_SPECS:
-            raise ValueError(f"model config: 'backbone' must be one of {', '.join(RESNET_SPECS)}, got {cfg['backbone']!r}")
+        if cfg.get("backbone", "resnet50") not in BACKBONES:
+            raise ValueError(f"model config: 'backbone' must be one of {', '.join(BACKBONES)}, got {cfg['backbone']!r}")
         model = cls(**cfg)
         if pretrained is not None:
             load_backbone_weights(model, pretrained)

@@ -19,7 +19,7 @@ from torch import nn
 
 __all__ = ["LoadReport", "load_backbone_weights"]
 
-_IGNORED_PREFIXES = ("fc.",)  # the classifier is not part of the backbone
+_IGNORED_PREFIXES = ("fc.",)  # the classifier is not part of the backbone (a backbone's spec may say otherwise)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,8 +101,9 @@ def load_backbone_weights(model_or_backbone: nn.Module, path) -> LoadReport:
     file_sd = _unwrap(raw, path)
     own_sd = backbone.state_dict()
 
-    ignored = tuple(k for k in file_sd if k.startswith(_IGNORED_PREFIXES))
-    candidate = {k: v for k, v in file_sd.items() if not k.startswith(_IGNORED_PREFIXES)}
+    prefixes = getattr(getattr(backbone, "backbone_spec", None), "ignored_prefixes", _IGNORED_PREFIXES)
+    ignored = tuple(k for k in file_sd if k.startswith(prefixes))
+    candidate = {k: v for k, v in file_sd.items() if not k.startswith(prefixes)}
     matched = [k for k in candidate if k in own_sd]
     unexpected = tuple(k for k in candidate if k not in own_sd)
     missing = tuple(k for k in own_sd if k not in candidate)

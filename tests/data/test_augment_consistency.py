@@ -81,3 +81,30 @@ def test_color_jitter_changes_colours_only(tiny_dataset):
     assert not np.array_equal(out.image, s.image)
     np.testing.assert_array_equal(out.P, s.P)
     np.testing.assert_array_equal(out.vertex2d, s.vertex2d)
+
+
+def test_crop_keeps_the_pixels_and_labels_of_the_part_it_keeps():
+    """A crop of rows 48-224 of a 384x224 image resized to 384x160: the kept part's edges land on the input's
+    edges, a bright square moves like its label, and cutting nothing is the plain resize."""
+    from centerloc3d.data.sample import Sample
+    from centerloc3d.data.transforms import apply_homography, crop_box, input_matrix, resize_matrix
+
+    A = input_matrix((384, 224), (384, 160), "resize", crop=(0.0, 48 / 224, 1.0, 1.0))
+    edges = apply_homography(A, np.array([[-0.5, 47.5], [383.5, 223.5]]))  # pixel edges of the kept part
+    np.testing.assert_allclose(edges, [[-0.5, -0.5], [383.5, 159.5]], atol=1e-9)
+    np.testing.assert_allclose(input_matrix((384, 224), (384, 160), "resize", crop=(0, 0, 1, 1)),
+                               resize_matrix((384, 224), (384, 160)))
+    assert crop_box((1920, 1080), (0.25, 0.5, 0.75, 1.0)) == (480.0, 540.0, 1440.0, 1080.0)
+    image = np.zeros((224, 384, 3), np.uint8)
+    image[150:161, 195:206] = 255  # a white square centred on (200, 155)
+    s = Sample(image, np.eye(3, 4), np.eye(3), np.zeros(1, int), np.full((1, 8, 2), [200.0, 155.0]),
+               np.array([[200.0, 155.0]]), np.ones((1, 3)), np.ones(1), None, None)
+    out = to_input_size(s, (384, 160), "resize", crop=(0.0, 48 / 224, 1.0, 1.0))
+    assert out.image.shape == (160, 384, 3)
+    np.testing.assert_allclose(out.centroid2d[0], [200.0, (155.0 + 0.5 - 48) * 160 / 176 - 0.5], atol=1e-9)
+    ys, xs = np.nonzero(out.image[..., 0] > 127)
+    np.testing.assert_allclose([xs.mean(), ys.mean()], out.centroid2d[0], atol=0.6)
+    np.testing.assert_allclose(out.A, A)
+    for bad in ((0.0, 0.5, 1.0, 0.5), (-0.1, 0.0, 1.0, 1.0), (0.0, 0.0, 1.2, 1.0)):
+        with pytest.raises(ValueError, match="crop"):
+            to_input_size(s, (384, 160), "resize", crop=bad)

@@ -124,3 +124,23 @@ def test_annotation_round_trip(tmp_path):
         # the 2D centroid is the mean of the projected vertices, not the projected 3D centre: the paper's
         # back-projection of it misses the true centre by a perspective bias (0.23 m for the bus at 110 m)
         np.testing.assert_allclose(obj.vertex3d, box_vertices(o["centre"], o["dims"], 0.0), atol=0.3)
+
+
+def test_one_class_per_peak_keeps_only_the_best_class_of_a_cell():
+    """A truck that also scores 0.5 as a bus at its own cell: per-class peaks give two detections (truck
+    0.8, bus 0.5, same place); ``one_class_per_peak`` gives the truck alone, and everything else as before."""
+    out, truth = synthetic_outputs()
+    b, truck = 1, next(o for o in truth[1] if o["cls"] == 1)
+    x, y = (int(np.floor(v)) for v in truck["centroid_in"] / 4)
+    out["heatmap"][b, 2, y, x] = 0.5
+    P, Ain = torch.tensor(P_IN).expand(2, 3, 4), torch.tensor(A).expand(2, 3, 3)
+    plain = decode(out, P, Ain, score_threshold=0.1)
+    single = decode(out, P, Ain, score_threshold=0.1, one_class_per_peak=True)
+    np.testing.assert_allclose(plain[b].score, [0.8, 0.5, 0.3], atol=1e-6)
+    np.testing.assert_array_equal(plain[b].cls, [1, 2, 0])
+    np.testing.assert_allclose(plain[b].centroid2d[0], plain[b].centroid2d[1])  # one place, two classes
+    np.testing.assert_allclose(single[b].score, [0.8, 0.3], atol=1e-6)
+    np.testing.assert_array_equal(single[b].cls, [1, 0])
+    np.testing.assert_allclose(single[b].box3d, plain[b].box3d[[0, 2]])
+    for name in ("cls", "score", "box3d", "vertex2d"):  # the image without a conflict is unchanged
+        np.testing.assert_allclose(getattr(single[0], name), getattr(plain[0], name))

@@ -28,7 +28,7 @@ def step_losses(run: Path) -> dict:
     return out
 
 
-@pytest.mark.parametrize("name", ["demo", "paper", "finetune"])
+@pytest.mark.parametrize("name", ["demo", "paper", "finetune", "bench_reference"])
 def test_shipped_configs_validate(name):
     cfg = load_train_config(ROOT / "configs" / f"{name}.yaml")
     assert cfg.schedule.epochs >= 1
@@ -199,3 +199,29 @@ def test_init_from_a_checkpoint_starts_from_its_weights(make_config, tmp_path):
     saved = load_checkpoint(tmp_path / "a" / "last.pt")["model"]
     for k, v in t.model.state_dict().items():
         assert torch.equal(v, saved[k]), k
+
+
+def test_a_crop_travels_from_the_config_to_the_checkpoint_predictor_and_evaluation(make_config, tmp_path):
+    """``data.crop`` is applied by the training data, saved in the checkpoint and used by the Predictor (its
+    input map cuts the same rows); a crop that keeps nothing is refused naming ``data.crop``."""
+    import numpy as np
+
+    from centerloc3d.data.transforms import input_matrix
+    from centerloc3d.engine.inference import Predictor
+
+    path = make_config(epochs=1)
+    path.write_text(path.read_text().replace("  workers: 0", "  workers: 0\n  crop: [0.0, 0.25, 1.0, 1.0]"))
+    cfg = load_train_config(path)
+    assert cfg.data.crop == (0.0, 0.25, 1.0, 1.0)
+    run = tmp_path / "run"
+    train(cfg, run, progress=False)
+    predictor = Predictor.from_checkpoint(run / "best.pt")
+    assert predictor.crop == (0.0, 0.25, 1.0, 1.0)
+    image = np.zeros((270, 480, 3), np.uint8)
+    P = np.hstack([np.eye(3), np.ones((3, 1))])
+    predictor([image], [P])
+    A = input_matrix((480, 270), predictor.input_size, predictor.resize, predictor.crop)
+    assert A[1, 2] < input_matrix((480, 270), predictor.input_size, predictor.resize)[1, 2]  # the top rows cut
+    path.write_text(path.read_text().replace("crop: [0.0, 0.25, 1.0, 1.0]", "crop: [0.0, 0.5, 1.0, 0.5]"))
+    with pytest.raises(ConfigError, match="data.crop"):
+        load_train_config(path)

@@ -19,7 +19,7 @@ from centerloc3d.geometry import (
 
 DIMS = (4.5, 1.8, 1.5)
 
-# DESIGN.md section 3, worked by hand for centre (+-5, 30, 0.75), l 4.5, w 1.8, h 1.5, yaw 0
+# docs/architecture.md "One box and one vertex order", worked by hand for centre (+-5, 30, 0.75), l 4.5, w 1.8, h 1.5, yaw 0
 RIGHT_EXPECTED = np.array([
     [4.1, 27.75, 0.0], [5.9, 27.75, 0.0], [5.9, 32.25, 0.0], [4.1, 32.25, 0.0],
     [4.1, 27.75, 1.5], [5.9, 27.75, 1.5], [5.9, 32.25, 1.5], [4.1, 32.25, 1.5],

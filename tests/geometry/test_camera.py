@@ -16,7 +16,7 @@ PAPER_A = (2878.13, 0.17874, 0.26604, 10.11908)  # scene A: f, tilt, pan, h
 
 # --------------------------------------------------------------------------- independent reference formulas
 def hand_R(tilt, pan):
-    """DESIGN.md section 2, the explicit R matrix, entry by entry."""
+    """The paper's explicit R matrix (docs/architecture.md "One camera model"), entry by entry."""
     cf, sf, ct, st_ = math.cos(tilt), math.sin(tilt), math.cos(pan), math.sin(pan)
     return np.array([
         [ct, -st_, 0.0],

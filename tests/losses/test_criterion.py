@@ -143,3 +143,22 @@ def test_from_config():
         CenterLoc3DLoss.from_config({"reproj_weight": 1.0})
     with pytest.raises(ValueError, match="'depth'"):
         CenterLoc3DLoss.from_config({"weights": {"depth": 1.0}})
+
+
+def test_class_weights_reach_the_heatmap_term_only():
+    """``class_weights`` from the config: the heatmap term is the focal loss with those weights, the other
+    terms are unchanged; bad weights are refused naming the key."""
+    from centerloc3d.losses import focal_loss
+
+    t, perfect = make_batch()
+    out = make_outputs(perfect)
+    plain = CenterLoc3DLoss()(out, t)[1]
+    weighted = CenterLoc3DLoss.from_config({"class_weights": [1.0, 4.0, 2.0]})(out, t)[1]
+    expected = focal_loss(out["heatmap"], t["heatmap"], class_weights=[1.0, 4.0, 2.0])
+    assert weighted["heatmap"].item() == pytest.approx(expected.item(), rel=1e-6)
+    assert weighted["heatmap"] > plain["heatmap"]  # a truck and a bus peak weigh more
+    for name in LOSS_NAMES[1:]:
+        assert weighted[name].item() == pytest.approx(plain[name].item(), rel=1e-6)
+    for bad in ([1.0, 0.0, 2.0], "heavy", []):
+        with pytest.raises(ValueError, match="class_weights"):
+            CenterLoc3DLoss.from_config({"class_weights": bad})

@@ -58,3 +58,20 @@ def test_extreme_probabilities_are_finite():
 def test_shape_mismatch_raises():
     with pytest.raises(ValueError, match=r"\(1, 3, 4, 4\)"):
         focal_loss(torch.rand(1, 3, 4, 4), torch.rand(1, 2, 4, 4))
+
+
+def test_class_weights_scale_the_peaks_of_their_class_only():
+    """Weights (1, 3): the loss is the reference's negative part plus 1x class 0's and 3x class 1's peak terms."""
+    g = torch.Generator().manual_seed(1)
+    pred = torch.rand(1, 2, 4, 4, generator=g, dtype=torch.float64) * 0.98 + 0.01
+    gt = torch.rand(1, 2, 4, 4, generator=g, dtype=torch.float64) * 0.9
+    gt[0, 0, 1, 1] = gt[0, 1, 2, 3] = 1.0
+    p0, p1 = pred[0, 0, 1, 1].item(), pred[0, 1, 2, 3].item()
+    peak = lambda p: -(1 - p) ** 2 * math.log(p)
+    plain = reference_focal(pred.numpy(), gt.numpy())
+    expected = plain + (3.0 - 1.0) * peak(p1) / 2  # two peaks normalise the sum
+    assert focal_loss(pred, gt, class_weights=[1.0, 3.0]).item() == pytest.approx(expected, rel=1e-12)
+    assert focal_loss(pred, gt, class_weights=[1.0, 1.0]).item() == pytest.approx(plain, rel=1e-12)
+    assert p0 > 0  # both peaks really exist
+    with pytest.raises(ValueError, match="one weight per class"):
+        focal_loss(pred, gt, class_weights=[1.0, 2.0, 3.0])

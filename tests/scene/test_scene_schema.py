@@ -9,7 +9,7 @@ from centerloc3d.config_schema import ConfigError
 from centerloc3d.scene import load_scene
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
-PAPER = {  # DESIGN.md section 7, Table 4 of the paper
+PAPER = {  # docs/architecture.md "Reference scenes", Table 4 of the paper
     "A": (2878.13, 0.17874, 0.26604, 10.11908, (1920, 1080), (120, 25)),
     "B": (3994.17, 0.15717, 0.35346, 8.07100, (1920, 1080), (120, 25)),
     "C": (3384.25, 0.26295, -0.24869, 8.12649, (1920, 1080), (60, 15)),

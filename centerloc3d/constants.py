@@ -1,0 +1,19 @@
+"""Constants shared by the whole project, defined once (pure Python: no numpy, no torch).
+
+- :data:`CLASS_NAMES`: the vehicle types, in class-index order. The index is
+  the official one (``DATA2021_*.txt`` lists: 0 Car, 1 Truck, 2 Bus), the
+  heatmap channel of the network and the ``type`` tag of the SVLD-3D XML.
+- :data:`OUTPUT_STRIDE`: input pixels per cell of the network's output maps
+  (a 512 x 512 input gives 128 x 128 maps).
+- :data:`VEHICLE_STYLES`: the mesh styles of :mod:`vehicle_meshes` a scene's
+  ``traffic.style`` may name.
+
+See ``docs/architecture.md`` for where each is used.
+"""
+from __future__ import annotations
+
+CLASS_NAMES: tuple[str, ...] = ("Car", "Truck", "Bus")
+OUTPUT_STRIDE: int = 4
+VEHICLE_STYLES: tuple[str, ...] = ("box", "shaped")
+
+__all__ = ["CLASS_NAMES", "OUTPUT_STRIDE", "VEHICLE_STYLES"]

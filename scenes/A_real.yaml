@@ -1,0 +1,55 @@
+# Scene A of the paper over its REAL view: BrnoCompSpeed session0_center = SVLD-3D session0_center.
+# Camera: the official SVLD-3D calibration (f 2878.13 px, tilt 0.17874, pan 0.26604 rad, h 10.119 m).
+# Paths are relative to this file (scenes/ -> ../../shared = the shared reference beside the repository).
+#
+# Plate (not in the repository: built once from the real stills, ~6 s CPU):
+#   centerloc3d brno plate --images <the four stills of plate_command below> --out runs/plates/A_real_plate.png
+# Per pixel, the largest set of agreeing frames (every channel within 24 grey levels, after registering the
+# stills to session0_center_000000 by phase correlation: shifts (0.00, -0.73), (0.00, -0.70), (-0.25, -1.13) px,
+# and matching exposure: gains 0.96, 0.95, 1.02) wins, each frame first leaving out its own vehicle blobs;
+# where no majority agrees, the frame closest to the smoothed surrounding plate decides. Moving vehicles are
+# removed; the PARKED vehicles are KEPT (the red car on the left side strip at x = 0.0 m, y = 90 m, and the cars
+# of the car park on the right at x ~ 40 m): they are real and static in every frame, outside every lane and
+# outside the region (x from 1.97 m), so a synthetic vehicle is never placed on them, and a real test frame shows
+# them unlabelled as well; inpainting them from 4 frames that all show them would only paint a smear (the kind of
+# unreal texture the detector took for vehicles in issue 12).
+#
+# Lanes, fitted to the real markings of the plate: the plate was back-projected to the road plane (z = 0) with
+# this calibration, and each line's x was measured as the brightest column (white top-hat, contrast 44-69 grey
+# levels) in 5 m slices from y = 20 to 120 m, then fitted x = a + b (y - 60):
+#   near carriageway (traffic toward the camera): solid edge 3.205 m, dashed 6.724, dashed 10.278, solid 13.625
+#     (b = -0.2 to -1.3 cm/m: the lines fan out slightly against the calibration's road direction, <= 0.8 m over
+#     y 20-120 m); least squares x = offset + k w, k = 0..3: offset 3.24 m, w 3.48 m, residuals <= 0.08 m.
+#   far carriageway (away): dashed left line 19.32 m, dashed divider 22.34, right line 25.09 (the right lane
+#     becomes an exit beyond y ~ 60 m, hence b up to +-1.9 cm/m); with the one lane width 3.48 m its two lanes
+#     are centred on the measured span: offset 18.75 m (divider at 22.23 m, 0.11 m from the marking; the edges
+#     0.6 m outside the measured 2.9-3.0 m lanes).
+# Road mask: BrnoCompSpeed's video_mask (real_frames_sceneA/brno_session0_center_video_mask.png) is its speed
+# measurement zone: the near carriageway only, up to y ~ 80 m. It would drop every far-carriageway vehicle and a
+# third of the 120 m region, so it is NOT used; vehicles stay on the fitted lanes.
+# Traffic of the real frames: 7-15 vehicles in view, mostly cars, free flow; overcast day (no sun shadows),
+# slightly soft JPEG frames.
+name: A_real
+description: Highway, BrnoCompSpeed session0_center real view (paper scene A), synthetic traffic over a plate
+camera:
+  calib_file: ../../shared/reference/svld3d/Calib/session0_centre_calibParams.xml
+  image_size: [1920, 1080]
+background:
+  plate: ../runs/plates/A_real_plate.png
+  plate_command: >-
+    centerloc3d brno plate --images ../shared/reference/svld3d/JPEGImages/session0_center_000000.jpg
+    ../shared/reference/real_frames_sceneA/session0_center_005213.jpg
+    ../shared/reference/real_frames_sceneA/session0_center_005826.jpg
+    ../shared/reference/real_frames_sceneA/brno_session0_center_screen.png
+    --out runs/plates/A_real_plate.png
+region: {along: 120, across: 25}
+road:
+  lane_width: 3.48
+  carriageways:
+    - {lanes: 3, direction: toward, offset: 3.24}
+    - {lanes: 2, direction: away, offset: 18.75}
+  shoulder: 1.0
+traffic: {vehicles: [6, 16], congestion: [0.0, 0.4], style: shaped, lateral_std: 0.15}
+# overcast: soft light, no shadows; the plate already carries the real camera's noise
+appearance: {sun_elevation: [30, 70], sun_intensity: [0.8, 1.8], ambient: [0.5, 0.7], shadows: false,
+             noise_std: [0, 1.5], blur: [0, 0.5], exposure: [0.95, 1.05], jpeg_quality: [85, 95]}
