@@ -1,4 +1,4 @@
-# The demo's first scene: scene A's view (paper Table 4) rendered at the demo network's input size, 384x224
+# The demo's first scene: scene A's view (paper Table 4) rendered at 384x224 (the demo network sees rows 48-224, resized to 384x160)
 # (the focal scales with the width, 2878.13 x 384 / 1920; 224 rows instead of 216 show 4 more rows at the top
 # and bottom), traffic in the nearest 60 m of the region so that a model trained for a few minutes on a CPU
 # can localise it. Used by `make demo` (scripts/demo.py).
