@@ -17,6 +17,29 @@ PAPER_SCENES = {
 }
 
 
+@pytest.fixture(scope="session", autouse=True)
+def scene_plates():
+    """Build the plates of the scenes over real views once, by their own ``background.plate_command``, when the
+    reference files are there and the plate is not (a fresh clone): such a scene loads only with its plate."""
+    if not REFERENCE_DIR.is_dir():
+        return
+    import shlex
+    import subprocess
+    import sys
+
+    import yaml
+
+    root = Path(__file__).parents[1]
+    for path in sorted((root / "scenes").glob("*.yaml")):
+        background = (yaml.safe_load(path.read_text(encoding="utf-8")) or {}).get("background") or {}
+        command = background.get("plate_command")
+        if not command or (path.parent / background["plate"]).exists():
+            continue
+        args = shlex.split(command)
+        subprocess.run([str(Path(sys.executable).with_name(args[0])), *args[1:]], cwd=root, check=True,
+                       stdout=subprocess.DEVNULL)
+
+
 @pytest.fixture(scope="session")
 def reference_dir() -> Path:
     """``shared/reference`` beside the repository root; tests using it skip when it is absent."""

@@ -28,6 +28,24 @@ def add_parser(sub) -> None:
     c.add_argument("--max-errors", type=int, default=MAX_ERRORS_SHOWN, help="problems printed (all are counted)")
     c.add_argument("--json", help="also write the statistics and problems as JSON here")
     c.set_defaults(func=run_check)
+    e = ds.add_parser("export", help="copy a dataset into files the official CenterLoc3D scripts and LabelImg-3D read",
+                      description="Write a copy of an SVLD-3D root that the official CenterLoc3D scripts (data2script.py, "
+                                  "get_gt_txt_2d3d.py) and LabelImg-3D read without edits: 2D values rounded to whole "
+                                  "pixels (the source keeps the exact ones), veh_angle on every object, all split lists "
+                                  "(empty where absent), paper-form calibrations with a finite second vanishing point on "
+                                  "the horizon. A camera with roll or an off-centre principal point is refused unless "
+                                  "--nearest-paper-camera. Re-running skips what is already up to date.")
+    e.add_argument("root", help="source dataset root (JPEGImages, Annotations, Calib, ImageSets/Main)")
+    e.add_argument("--to", dest="target", choices=["official"], default="official", help="target format (official)")
+    e.add_argument("out", help="export folder (official layout: use it as DATAdevkit/DATA2021)")
+    e.add_argument("--layout", choices=["official", "labelimg3d"], default="official",
+                   help="official: JPEGImages/Annotations/Calib/ImageSets; labelimg3d: OUT/{calib}/ with each image "
+                        "beside its XML and the calibration in calib/ (LabelImg-3D's folder)")
+    e.add_argument("--nearest-paper-camera", action="store_true",
+                   help="for a camera the paper-form file cannot hold (roll, principal point off centre, general "
+                        "matrix), write the nearest paper-form camera and report its reprojection error")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.set_defaults(func=run_export)
 
 
 def _spread(values) -> dict:
@@ -114,3 +132,19 @@ def run_check(args) -> int:
 
         write_text_atomic(args.json, json.dumps(dict(stats, errors=report.errors, notes=report.notes), indent=1) + "\n")
     return 0 if report.ok else 1
+
+
+def run_export(args) -> int:
+    import sys
+
+    from ..io.files import DataFormatError
+    from ..io.official_export import export_official, format_report
+
+    try:
+        report = export_official(args.root, args.out, layout=args.layout,
+                                 approximate_cameras=args.nearest_paper_camera, progress=not args.no_progress)
+    except (DataFormatError, ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(format_report(report))
+    return 0

@@ -19,6 +19,10 @@ def add_parser(sub) -> None:
     p.add_argument("--batch", type=int, default=1, help="frames per network call")
     p.add_argument("--no-video", action="store_true", help="for a video: write vis/{frame}.jpg instead of annotated.mp4")
     p.add_argument("--device", default=None, help="torch device (default: cuda when present, else cpu)")
+    p.add_argument("--brno-json", default=None, metavar="OUT.json",
+                   help="for a video: also write a BrnoCompSpeed system output (camera_calibration and cars with frames, "
+                        "posX, posY, id); UNTRACKED for now: every detection is its own one-frame car, posX/posY the "
+                        "projected bottom centre of its 3D box")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -28,6 +32,7 @@ def run(args) -> int:
 
     result = predict(args.checkpoint, args.input, args.out, calib=args.calib, scene=args.scene, batch=args.batch,
                      stride=args.stride, max_frames=args.max_frames, video_out=not args.no_video,
-                     progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device)
+                     progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device,
+                     brno_json=args.brno_json)
     print(result.summary())
     return 130 if result.interrupted else 0

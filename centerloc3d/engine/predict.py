@@ -10,6 +10,7 @@ LabelImg-3D (or :class:`~centerloc3d.io.svld3d.DatasetLayout`) opens it::
     OUT/annotated.mp4              annotated video (mp4v; ``annotated.avi`` MJPG where mp4v is missing)
     OUT/bev.png                    top view of the footprints of all detections of all frames
     OUT/detections.jsonl           one JSON object per detection, world coordinates in metres
+    BRNO_JSON                      (videos, ``brno_json=``) BrnoCompSpeed system output, untracked (:class:`BrnoSystemWriter`)
 
 Frame names: the image's stem for images, ``{video stem}_{index:06d}`` for
 video frames (``index`` = the frame's index in the video).
@@ -18,7 +19,7 @@ Structure: frame sources (:func:`image_source`, :func:`folder_source`,
 :func:`video_source`, chosen by :func:`open_input`) yield :class:`Frame` objects;
 :func:`predict` batches them through the network and hands each frame and its
 detections to the output writers (:class:`SvldWriter`, :class:`JsonlWriter`,
-:class:`PictureWriter`, :class:`BevWriter`; all :class:`OutputWriter`).
+:class:`PictureWriter`, :class:`BevWriter`, :class:`BrnoSystemWriter`; all :class:`OutputWriter`).
 """
 from __future__ import annotations
 
@@ -41,11 +42,12 @@ VIDEO_EXTS = (".mp4", ".avi", ".mkv", ".mov")
 
 @dataclass
 class Frame:
-    """One input frame: its output name, RGB uint8 pixels and the file it came from (images only)."""
+    """One input frame: its output name, RGB uint8 pixels, the file it came from (images only), its 0-based index (videos only)."""
 
     name: str
     image: np.ndarray
     source: Path | None = None
+    index: int | None = None
 
 
 @dataclass
@@ -172,7 +174,7 @@ def video_source(path: Path, stride: int = 1, max_frames: int | None = None) -> 
         n = 0
         for index, bgr in iter_video_frames(path, stride=stride, max_frames=max_frames):
             n += 1
-            yield Frame(f"{path.stem}_{index:06d}", np.ascontiguousarray(bgr[..., ::-1]))
+            yield Frame(f"{path.stem}_{index:06d}", np.ascontiguousarray(bgr[..., ::-1]), index=index)
         if n == 0:
             raise DataFormatError(path, "video", "no frame could be decoded")
 
@@ -390,6 +392,71 @@ class BevWriter(OutputWriter):
         plot_detections_bev(self.footprints, self.camera_feet, self.path, title)
 
 
+class BrnoSystemWriter(OutputWriter):
+    """A BrnoCompSpeed system output ``system_*.json`` (:mod:`centerloc3d.io.brno_system`), for a video.
+
+    ``camera_calibration`` is the camera the frames were predicted with
+    (:func:`~centerloc3d.io.brno_system.calibration_from_camera`; one camera per file).
+
+    UNTRACKED: there is no tracker yet, so each detection of each frame is its
+    own one-frame car: ``id`` unique (0, 1, ... in frame order, then detection
+    order), ``frames = [frame index]`` (0-based index of the frame in the
+    video, as BrnoCompSpeed counts: time = index / fps), ``posX = [u]``,
+    ``posY = [v]``. BrnoCompSpeed's evaluation drops cars seen on 5 frames or
+    fewer, so such a file measures no speed until a tracker links the
+    detections into tracks (same layout, longer lists).
+
+    The point (u, v) is the projection of the **bottom centre of the 3D box**
+    ``(x, y, z_centre - h / 2)`` (on the road for every box the network
+    decodes), in pixels of the original frame. BrnoCompSpeed's evaluation
+    projects posX / posY onto its road plane to measure distances and finds
+    lanes from them, so the point must lie on the road: the projected 3D centre
+    (``veh_loc_2d``, half the height above the road) would land beyond the car
+    on the road plane and shrink or stretch the distances; the base point (vertex
+    1) is on the road too, but changes corner with the box's perspective. A
+    detection whose point projects behind the camera is left out.
+    """
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.calibration: dict | None = None
+        self.cars: list[dict] = []
+
+    def camera(self, cam, calib_name):
+        from ..io.brno_system import calibration_from_camera
+
+        calibration = calibration_from_camera(cam)
+        if self.calibration is not None and calibration != self.calibration:
+            raise ValueError(f"{self.path}: a BrnoCompSpeed system output holds one camera; this input needs a second "
+                             f"one ({calib_name}): frames of one size only")
+        self.calibration = calibration
+
+    def frame(self, frame, cam, calib_name, det):
+        if frame.index is None:
+            raise ValueError(f"{frame.name}: a BrnoCompSpeed system output needs video frame indices (give a video)")
+        for u, v in brno_track_points(cam, det):
+            self.cars.append({"frames": [int(frame.index)], "id": len(self.cars), "posX": [u], "posY": [v]})
+
+    def finish(self, title):
+        from ..io.brno_system import write_system_output
+
+        if self.calibration is not None:
+            write_system_output(self.path, self.calibration, self.cars)
+
+
+def brno_track_points(cam, det) -> list[tuple[float, float]]:
+    """Pixels ``(u, v)`` of the bottom centres of the 3D boxes of ``det`` (those in front of the camera)."""
+    from ..geometry import project_points
+
+    if not len(det):
+        return []
+    box = np.asarray(det.box3d, dtype=np.float64)
+    ground = np.stack([box[:, 0], box[:, 1], box[:, 2] - box[:, 5] / 2.0], axis=1)
+    uv, depth = project_points(cam.P, ground, return_depth=True)
+    keep = (depth * (1.0 if np.linalg.det(cam.P[:, :3]) > 0 else -1.0) > 0) & np.isfinite(uv).all(1)
+    return [(float(u), float(v)) for (u, v), k in zip(uv, keep) if k]
+
+
 @dataclass
 class _Tally:
     """Running totals of a prediction job."""
@@ -437,7 +504,7 @@ def _check_positive(name: str, value, allow_none: bool = False) -> None:
 
 def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int = 1, stride: int = 1,
             max_frames: int | None = None, video_out: bool = True, progress: bool = True,
-            score_threshold: float | None = None, K: int | None = None, device=None) -> PredictResult:
+            score_threshold: float | None = None, K: int | None = None, device=None, brno_json=None) -> PredictResult:
     """Run a checkpoint over an image, a folder of images or a video and write the results under ``out_dir``.
 
     Args:
@@ -454,6 +521,8 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
         progress: a tqdm bar (folders and videos).
         score_threshold, K: decoding settings (default: the checkpoint's ``eval`` section).
         device: torch device (default: CUDA when present, else CPU).
+        brno_json: for a video, also write this BrnoCompSpeed system output file
+            (:class:`BrnoSystemWriter`: the camera, every detection as its own one-frame car; untracked).
 
     Returns:
         A :class:`PredictResult`; ``result.summary()`` is the one-line report.
@@ -481,7 +550,13 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
     # the first frame is read and its camera checked before anything is written (a size mismatch writes nothing)
     frames = iter(source.frames)
     first = next(frames)
-    cameras.get(first.image.shape[1::-1], first.name)
+    first_camera, _ = cameras.get(first.image.shape[1::-1], first.name)
+    if brno_json is not None:
+        from ..io.brno_system import calibration_from_camera
+
+        if source.kind != "video":
+            raise ValueError(f"{input_path}: --brno-json needs a video (BrnoCompSpeed counts time in video frames), got a {source.kind}")
+        calibration_from_camera(first_camera)  # a camera the BrnoCompSpeed form cannot hold fails here, before anything is written
     frames = itertools.chain([first], frames)
     predictor = _load_predictor(checkpoint, device, K, score_threshold)  # a bad checkpoint fails here, before anything is written
     tally = _Tally()
@@ -496,6 +571,8 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             pictures = PictureWriter(out, stack, video_fps)
             # called in this order for every frame: image + XML, JSON lines, annotated picture, top view
             writers = [SvldWriter(out), JsonlWriter(stack, out / "detections.jsonl"), pictures, BevWriter(out / "bev.png")]
+            if brno_json is not None:
+                writers.append(BrnoSystemWriter(Path(brno_json)))
             try:
                 for frame in frames:
                     h, w = frame.image.shape[:2]
@@ -519,7 +596,8 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
     return PredictResult(out_dir=out, kind=source.kind, frames=tally.frames, detections=tally.detections,
                          network_seconds=tally.network_seconds, total_seconds=time.perf_counter() - t_start,
                          batch_times=tally.batch_times, video_path=video, interrupted=interrupted,
-                         files={"jsonl": out / "detections.jsonl", "bev": out / "bev.png"})
+                         files={"jsonl": out / "detections.jsonl", "bev": out / "bev.png",
+                                **({"brno_json": Path(brno_json)} if brno_json is not None else {})})
 
 
 class _closing_video:

@@ -163,8 +163,25 @@ def read_annotation(path) -> Annotation:
     return Annotation(filename=filename, calibfile=calibfile, size=size, objects=objects, path=path)
 
 
-def annotation_to_xml(annotation: Annotation) -> str:
-    """Serialise in the official layout (tab indentation, official tag order; extra tags last)."""
+def whole_pixel(x) -> np.ndarray:
+    """Pixel values rounded to whole pixels, halves away from zero (``floor(x + 0.5)`` for x >= 0), as integers."""
+    x = np.asarray(x, dtype=np.float64)
+    return (np.sign(x) * np.floor(np.abs(x) + 0.5)).astype(np.int64)
+
+
+def annotation_to_xml(annotation: Annotation, whole_pixels: bool = False) -> str:
+    """Serialise in the official layout (tab indentation, official tag order; extra tags last).
+
+    With ``whole_pixels`` every 2D value (``bbox2d``, ``vertex2d``,
+    ``base_point``, ``veh_loc_2d``) is written rounded to a whole pixel
+    (:func:`whole_pixel`), as the official files hold them: the official
+    converter and LabelImg-3D ``int()`` them. 3D values are unchanged.
+    """
+    if whole_pixels:
+        rnd = whole_pixel
+        annotation = replace(annotation, objects=[replace(
+            o, bbox2d=rnd(o.bbox2d), vertex2d=rnd(o.vertex2d), base_point=rnd(o.base_point),
+            centroid2d=rnd(o.centroid2d)) for o in annotation.objects])
     w, h, d = annotation.size
     lines = ['<?xml version="1.0" encoding="utf-8"?>', "<annotation>",
              f"\t<filename>{_escape(annotation.filename)}</filename>",
@@ -182,7 +199,7 @@ def annotation_to_xml(annotation: Annotation) -> str:
             lines.append(f"\t\t<vertex3d>{_points_text(np.asarray(obj.vertex3d).reshape(8, 3) * 1000.0)}</vertex3d>")
         lines.append("\t\t<veh_loc_2d>" + " ".join(_fmt(v) for v in obj.centroid2d) + "</veh_loc_2d>")
         if obj.angle is not None:
-            lines.append(f"\t\t<veh_angle>{_fmt(obj.angle)}</veh_angle>")
+            lines.append(f"\t\t<veh_angle>{float(obj.angle)!r}</veh_angle>")  # "180.0", as the official files
         for tag, value in obj.extra.items():
             lines.append(f"\t\t<{tag}>{_escape(str(value))}</{tag}>")
         lines.append("\t</object>")
@@ -190,15 +207,15 @@ def annotation_to_xml(annotation: Annotation) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_annotation(annotation: Annotation, path) -> None:
-    """Write the official annotation XML atomically."""
+def write_annotation(annotation: Annotation, path, whole_pixels: bool = False) -> None:
+    """Write the official annotation XML atomically (``whole_pixels``: see :func:`annotation_to_xml`)."""
     for i, obj in enumerate(annotation.objects):
         for name in ("bbox2d", "vertex2d", "dims", "base_point", "centroid2d"):
             if not np.all(np.isfinite(np.asarray(getattr(obj, name), dtype=np.float64))):
                 raise ValueError(f"{path}: object[{i}].{name} has non-finite values; refusing to write")
         if obj.type not in TYPES:
             raise ValueError(f"{path}: object[{i}].type {obj.type!r} is not one of {TYPES}")
-    write_text_atomic(path, annotation_to_xml(annotation))
+    write_text_atomic(path, annotation_to_xml(annotation, whole_pixels=whole_pixels))
 
 
 def _escape(text: str) -> str:
@@ -231,14 +248,39 @@ def calibration_to_xml(camera: CameraModel, as_matrix: bool = False) -> str:
         rows = "\n    ".join(" ".join(f"{v:.17g}" for v in row) for row in P)
         return ('<?xml version="1.0"?>\n<opencv_storage>\n<calib_matrix type_id="opencv-matrix">\n  <rows>3</rows>\n'
                 f"  <cols>4</cols>\n  <dt>d</dt>\n  <data>\n    {rows}</data></calib_matrix>\n</opencv_storage>\n")
-    vps = camera.to_vanishing_points()
-    vp = np.concatenate([vps["vp1"], vps["vp2"]])
-    vp = np.where(np.isfinite(vp), vp, np.copysign(1e12, vp))  # pan 0: the perpendicular vanishing point is at infinity
+    vp = np.concatenate(horizon_vanishing_points(camera))
     return ('<?xml version="1.0"?>\n<opencv_storage>\n'
             f"<f>{camera.focal:.17g}</f>\n<fi>{camera.tilt:.17g}</fi>\n<theta>{camera.pan:.17g}</theta>\n"
             f"<h>{camera.height * 1000.0:.17g}</h>\n"
             f"<vanishPoints>\n  {vp[0]:.17g} {vp[1]:.17g} {vp[2]:.17g}\n  {vp[3]:.17g}</vanishPoints>\n"
             "</opencv_storage>\n")
+
+
+#: farthest distance (px) from the road vanishing point at which ``vanishPoints`` places the second one
+HORIZON_FAR_PX = 1e6
+
+
+def horizon_vanishing_points(camera: CameraModel, far: float = HORIZON_FAR_PX) -> tuple[np.ndarray, np.ndarray]:
+    """The two ``vanishPoints`` of a calibration file: the road one (+y) and the perpendicular one (+x), ``(2,)`` px each.
+
+    Near pan 0 the perpendicular vanishing point runs to infinity. LabelImg-3D
+    reads both as float32, ``int()`` s them and draws the horizon through them
+    (slope ``(v2 - v1) / (u2 - u1)``): the second point is then written as the
+    point of the horizon at ``far`` px from the first, in the direction of the
+    true one, which keeps it finite, exactly on the horizon (the image of the
+    road plane's line at infinity) and within float32 precision (< 0.07 px at 1e6).
+    """
+    M = camera.P[:, :3]
+    h1, h2 = M @ np.array([0.0, 1.0, 0.0]), M @ np.array([1.0, 0.0, 0.0])
+    if h1[2] == 0:
+        raise ValueError("the road vanishing point is at infinity (the camera looks along the road plane's normal?)")
+    vp1 = h1[:2] / h1[2]
+    d = h2[:2] - h2[2] * vp1  # (vp2 - vp1) * w2: along the horizon
+    if h2[2] != 0:
+        d = d * np.sign(h2[2])
+        if np.linalg.norm(h2[:2] / h2[2] - vp1) <= far:
+            return vp1, h2[:2] / h2[2]
+    return vp1, vp1 + far * d / np.linalg.norm(d)
 
 
 def write_calibration(camera: CameraModel, path) -> None:

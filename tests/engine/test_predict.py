@@ -219,3 +219,44 @@ def test_interrupt_keeps_the_frames_done(trained, tmp_path, monkeypatch):
     assert result.interrupted and result.frames == 3 and "(interrupted)" in result.summary()
     assert count_frames(result.video_path) == 3 and (out / "bev.png").is_file()
     assert sorted({r["frame"] for r in read_jsonl(out / "detections.jsonl")}) == [f"clip_{i:06d}" for i in range(3)]
+
+
+def test_video_brno_json_untracked_system_output(trained, tmp_path):
+    """--brno-json on a video: the camera used and every detection as its own one-frame car, read back by the strict reader."""
+    from centerloc3d.engine.predict import predict
+    from centerloc3d.io.brno_system import read_system_output
+
+    video = make_video(tmp_path / "clip.avi", trained.images, n=4)
+    out, brno = tmp_path / "out", tmp_path / "brno" / "system_centerloc3d.json"
+    result = predict(trained.ckpt, video, out, calib=trained.calib, batch=2, progress=False, score_threshold=0.0, K=5,
+                     video_out=False, brno_json=brno)
+    assert result.files["brno_json"] == brno and result.detections == 20
+    system = read_system_output(brno)
+    camera = read_camera_file(trained.calib, (480, 270))
+    P = system.camera((480, 270)).P
+    assert np.abs(P - camera.P).max() <= 1e-9 * np.abs(camera.P).max()
+    records = read_jsonl(out / "detections.jsonl")
+    assert [c["id"] for c in system.cars] == list(range(len(records))) == list(range(20))
+    for car, rec in zip(system.cars, records):
+        assert car["frames"] == [int(rec["frame"].rsplit("_", 1)[1])]
+        x, y, zc, l, w, h, yaw = rec["box3d"]
+        u, v = camera.project([[x, y, zc - h / 2]])[0]  # the bottom centre of the 3D box, on the road
+        assert car["posX"] == [pytest.approx(u, abs=1e-6)] and car["posY"] == [pytest.approx(v, abs=1e-6)]
+    assert sorted(json.loads(brno.read_text())) == ["camera_calibration", "cars"]
+    assert not list(brno.parent.glob(".*tmp*"))
+
+
+def test_brno_json_needs_a_video_and_a_camera_it_can_hold(trained, tmp_path):
+    from centerloc3d.engine.predict import predict
+
+    with pytest.raises(ValueError, match="--brno-json needs a video"):
+        predict(trained.ckpt, trained.images[0], tmp_path / "o", calib=trained.calib, progress=False,
+                brno_json=tmp_path / "s.json")
+    flat = tmp_path / "flat.xml"
+    from centerloc3d.io.svld3d import write_calibration
+
+    write_calibration(trained.camera.replace(pan=0.0), flat)
+    video = make_video(tmp_path / "clip.avi", trained.images, n=2)
+    with pytest.raises(ValueError, match="vp2 is at infinity"):
+        predict(trained.ckpt, video, tmp_path / "o", calib=flat, progress=False, brno_json=tmp_path / "s.json")
+    assert not (tmp_path / "o").exists() and not (tmp_path / "s.json").exists()
