@@ -71,7 +71,8 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
     Args:
         outputs: ``{heatmap (B, C, h, w) probabilities, offset (B, 2, h, w) cells,
             vertex (B, 16, h, w) normalised by the input size (W_in, H_in) = stride * (w, h),
-            size (B, 3, h, w) metres}``.
+            size (B, 3, h, w) metres}``; optionally ``pooled (B, C, h, w)``, the 3x3 max-pool of the heatmap
+            computed by the runtime (an ONNX export's extra output), used instead of pooling here.
         P_input: ``(B, 3, 4)`` (or ``(3, 4)``) projection matrix of the INPUT image.
         A_to_input: ``(B, 3, 3)`` (or ``(3, 3)``) homogeneous map from original pixels
             to input pixels (letterbox: scale and shift).
@@ -107,13 +108,15 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
     # peaks: 3x3 max-pool NMS, then one top-K over classes x cells (or over cells, of the best class)
     if one_class_per_peak:
         best, best_cls = heat.max(dim=1, keepdim=True)                             # (B, 1, h, w)
-        pooled = F.max_pool2d(best, kernel_size=3, stride=1, padding=1)
+        # the pool of the best class's map is the best of the per-class pools (both: the max over classes x window)
+        pooled = (outputs["pooled"].max(dim=1, keepdim=True).values if "pooled" in outputs
+                  else F.max_pool2d(best, kernel_size=3, stride=1, padding=1))
         peaks = best * (pooled == best).to(heat.dtype)
         k = min(int(K), h * w)
         score, cell = peaks.reshape(b, -1).topk(k, dim=1)
         cls = best_cls.reshape(b, -1).gather(1, cell)
     else:
-        pooled = F.max_pool2d(heat, kernel_size=3, stride=1, padding=1)
+        pooled = outputs["pooled"] if "pooled" in outputs else F.max_pool2d(heat, kernel_size=3, stride=1, padding=1)
         peaks = heat * (pooled == heat).to(heat.dtype)
         k = min(int(K), c * h * w)
         score, index = peaks.reshape(b, -1).topk(k, dim=1)

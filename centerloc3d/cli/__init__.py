@@ -5,9 +5,10 @@ import argparse
 import pickle
 import sys
 
-from . import brno, calib, data, evaluate, info, predict, train
+from . import brno, calib, data, evaluate, export, info, predict, train
 
-GROUPS = {"calib": calib, "brno": brno, "train": train, "eval": evaluate, "predict": predict, "data": data, "info": info}
+GROUPS = {"calib": calib, "brno": brno, "train": train, "eval": evaluate, "predict": predict, "data": data, "info": info,
+          "export": export}
 
 
 def build_parser() -> argparse.ArgumentParser:

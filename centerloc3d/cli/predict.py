@@ -23,6 +23,11 @@ def add_parser(sub) -> None:
                    help="for a video: also write a BrnoCompSpeed system output (camera_calibration and cars with frames, "
                         "posX, posY, id); UNTRACKED for now: every detection is its own one-frame car, posX/posY the "
                         "projected bottom centre of its 3D box")
+    p.add_argument("--runtime", choices=("torch", "onnxruntime"), default="torch",
+                   help="network runtime (default torch; onnxruntime: CPU, the same preprocessing and decoding)")
+    p.add_argument("--onnx", default=None, metavar="MODEL.onnx",
+                   help="with --runtime onnxruntime: a model written by 'centerloc3d export' of this checkpoint "
+                        "(default: export the checkpoint into a cache file next to it)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -33,6 +38,6 @@ def run(args) -> int:
     result = predict(args.checkpoint, args.input, args.out, calib=args.calib, scene=args.scene, batch=args.batch,
                      stride=args.stride, max_frames=args.max_frames, video_out=not args.no_video,
                      progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device,
-                     brno_json=args.brno_json)
+                     brno_json=args.brno_json, runtime=args.runtime, onnx=args.onnx)
     print(result.summary())
     return 130 if result.interrupted else 0

@@ -43,9 +43,13 @@ class Predictor:
         crop: ``(left, top, right, bottom)`` fractions of each image kept before the resize (as in training), or None.
         K, score_threshold, one_class_per_peak: decoding settings (see :func:`~centerloc3d.decode.decode`).
         channels_last: run in channels-last memory format (faster on CPU).
+        runner: the network runner, ``images (B, 3, H, W) -> dict of head maps``
+            (:class:`~centerloc3d.engine.onnx_export.TorchRunner` of ``model`` when None, or an
+            :class:`~centerloc3d.engine.onnx_export.OnnxRuntimeRunner`); everything else (resize, crop,
+            normalisation, decoding) is the Predictor's, the same for every runtime.
     """
 
-    model: CenterLoc3D
+    model: CenterLoc3D | None
     input_size: tuple[int, int]
     resize: str = "letterbox"
     crop: tuple[float, float, float, float] | None = None
@@ -53,38 +57,63 @@ class Predictor:
     score_threshold: float = 0.1
     one_class_per_peak: bool = False
     channels_last: bool = True
+    runner: object = None
 
     @classmethod
-    def from_checkpoint(cls, checkpoint, device="cpu", **overrides) -> "Predictor":
-        model, cfg = load_model(checkpoint, device)
+    def from_checkpoint(cls, checkpoint, device="cpu", runtime: str = "torch", onnx=None, dynamic_batch: bool = False,
+                        **overrides) -> "Predictor":
+        """The Predictor of a checkpoint with its data and eval settings.
+
+        ``runtime``: ``'torch'`` or ``'onnxruntime'`` (CPU; ``onnx``: an exported model of this checkpoint, or None to
+        export it into a cache file next to the checkpoint, ``dynamic_batch`` for batches of any size).
+        """
+        from .onnx_export import check_runtime
+
+        if check_runtime(runtime) == "onnxruntime" and device not in (None, "cpu"):
+            raise ValueError(f"--runtime onnxruntime runs on the CPU only, got --device {device}")
+        model, cfg = load_model(checkpoint, "cpu" if runtime == "onnxruntime" else device)
         data, ev = cfg.get("data", {}), cfg.get("eval", {})
         kw = dict(input_size=tuple(data.get("input_size", (512, 512))), resize=data.get("resize", "letterbox"),
                   crop=None if data.get("crop") is None else tuple(data["crop"]),
                   K=ev.get("K", 100), score_threshold=ev.get("score_threshold", 0.1),
                   one_class_per_peak=bool(ev.get("one_class_per_peak", False)))
         kw.update({k: v for k, v in overrides.items() if v is not None})
+        if runtime == "onnxruntime":
+            from .onnx_export import OnnxRuntimeRunner, cached_export, file_sha256
+
+            if onnx is None:
+                runner = OnnxRuntimeRunner(cached_export(checkpoint, model, kw["input_size"], dynamic_batch))
+            else:
+                runner = OnnxRuntimeRunner(onnx)
+                sha = runner.metadata.get("centerloc3d.checkpoint_sha256")
+                if sha is not None and sha != file_sha256(checkpoint):
+                    raise ValueError(f"--onnx {onnx}: exported from another checkpoint than {checkpoint} "
+                                     f"(export it again with 'centerloc3d export')")
+            kw["input_size"] = runner.input_size  # the exported graph's (the checkpoint's unless export --input-size)
+            return cls(None, runner=runner, **kw)
         return cls(model, **kw)
 
     def __post_init__(self):
-        if self.channels_last:
-            self.model = self.model.to(memory_format=torch.channels_last)
+        if self.runner is None:
+            from .onnx_export import TorchRunner
+
+            self.runner = TorchRunner(self.model, self.channels_last)
+            self.model = self.runner.model
         self.last_seconds = 0.0
 
     @property
     def device(self):
-        return next(self.model.parameters()).device
+        return self.runner.device
 
     @torch.no_grad()
     def __call__(self, images: list[np.ndarray], P: list[np.ndarray]) -> list[Detections]:
         """Detections of uint8 RGB ``images`` whose cameras are ``P`` (each ``(3, 4)``, original pixels)."""
         samples = [to_input_size(_bare_sample(im, p), self.input_size, self.resize, self.crop)
                    for im, p in zip(images, P)]
-        x = torch.stack([normalize_image(s.image) for s in samples]).to(self.device)
-        if self.channels_last:
-            x = x.to(memory_format=torch.channels_last)
+        x = torch.stack([normalize_image(s.image) for s in samples])
         t0 = time.perf_counter()
-        out = self.model(x)
-        dets = decode({k: v.float() for k, v in out.items()}, torch.from_numpy(np.stack([s.P for s in samples])),
+        out = self.runner(x)
+        dets = decode(out, torch.from_numpy(np.stack([s.P for s in samples])),
                       torch.from_numpy(np.stack([s.A for s in samples])), K=self.K, score_threshold=self.score_threshold,
                       one_class_per_peak=self.one_class_per_peak)
         self.last_seconds = time.perf_counter() - t0

@@ -484,14 +484,18 @@ def _run_batch(predictor, pending: list, writers: list[OutputWriter], tally: _Ta
     pending.clear()
 
 
-def _load_predictor(checkpoint: Path, device, K, score_threshold):
-    """The :class:`~centerloc3d.engine.inference.Predictor` of ``checkpoint`` (device default: CUDA when present, else CPU)."""
+def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str = "torch", onnx=None, batch: int = 1):
+    """The :class:`~centerloc3d.engine.inference.Predictor` of ``checkpoint`` (device default: CUDA when present, else CPU;
+    ``runtime='onnxruntime'``: the CPU, the ``onnx`` file or the checkpoint exported into a cache file, dynamic batch when ``batch > 1``)."""
     import torch
 
     from .inference import Predictor
 
+    if runtime == "onnxruntime":
+        return Predictor.from_checkpoint(checkpoint, device=device, runtime=runtime, onnx=onnx, dynamic_batch=batch > 1,
+                                         K=K, score_threshold=score_threshold)
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
-    return Predictor.from_checkpoint(checkpoint, device=dev, K=K, score_threshold=score_threshold)
+    return Predictor.from_checkpoint(checkpoint, device=dev, runtime=runtime, K=K, score_threshold=score_threshold)
 
 
 # --------------------------------------------------------------------------- the job
@@ -504,7 +508,8 @@ def _check_positive(name: str, value, allow_none: bool = False) -> None:
 
 def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int = 1, stride: int = 1,
             max_frames: int | None = None, video_out: bool = True, progress: bool = True,
-            score_threshold: float | None = None, K: int | None = None, device=None, brno_json=None) -> PredictResult:
+            score_threshold: float | None = None, K: int | None = None, device=None, brno_json=None,
+            runtime: str = "torch", onnx=None) -> PredictResult:
     """Run a checkpoint over an image, a folder of images or a video and write the results under ``out_dir``.
 
     Args:
@@ -523,6 +528,9 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
         device: torch device (default: CUDA when present, else CPU).
         brno_json: for a video, also write this BrnoCompSpeed system output file
             (:class:`BrnoSystemWriter`: the camera, every detection as its own one-frame car; untracked).
+        runtime: ``'torch'`` or ``'onnxruntime'`` (CPU); the same resize, crop, normalisation and decoding for both.
+        onnx: for ``runtime='onnxruntime'``, a model written by ``centerloc3d export`` of this checkpoint; None:
+            the checkpoint is exported into a cache file next to it (keyed by its hash, input size, batch mode).
 
     Returns:
         A :class:`PredictResult`; ``result.summary()`` is the one-line report.
@@ -540,6 +548,14 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
     checkpoint = Path(checkpoint)
     if not checkpoint.is_file():
         raise FileNotFoundError(f"{checkpoint}: checkpoint not found")
+    from .onnx_export import check_runtime
+
+    check_runtime(runtime)
+    if onnx is not None:
+        if runtime != "onnxruntime":
+            raise ValueError(f"--onnx needs --runtime onnxruntime (got --runtime {runtime})")
+        if not Path(onnx).is_file():
+            raise FileNotFoundError(f"--onnx {onnx}: ONNX file not found")
     cameras = _Cameras(calib, scene)
     source = open_input(input_path, int(stride), None if max_frames is None else int(max_frames))
     out = Path(out_dir)
@@ -558,7 +574,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             raise ValueError(f"{input_path}: --brno-json needs a video (BrnoCompSpeed counts time in video frames), got a {source.kind}")
         calibration_from_camera(first_camera)  # a camera the BrnoCompSpeed form cannot hold fails here, before anything is written
     frames = itertools.chain([first], frames)
-    predictor = _load_predictor(checkpoint, device, K, score_threshold)  # a bad checkpoint fails here, before anything is written
+    predictor = _load_predictor(checkpoint, device, K, score_threshold, runtime, onnx, int(batch))  # a bad checkpoint fails here, before anything is written
     tally = _Tally()
     written_calibs: set[str] = set()
     interrupted = False
