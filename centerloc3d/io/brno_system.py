@@ -42,7 +42,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from ..geometry import CameraModel
-from .brnocompspeed import SystemResult
+from .brnocompspeed import SystemResult, read_json
 from .files import DataFormatError, write_text_atomic
 
 TOP_KEYS = ("camera_calibration", "cars")
@@ -246,11 +246,5 @@ def read_system_output(path) -> SystemResult:
         DataFormatError: not JSON, or malformed (names the file and the key).
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: system output not found")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DataFormatError(path, "json", f"not valid JSON ({exc})") from None
-    data = validate_system_output(data, path)
+    data = validate_system_output(read_json(path, "system output"), path)
     return SystemResult(calibration=data["camera_calibration"], cars=data["cars"], path=str(path))

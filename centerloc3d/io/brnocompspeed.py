@@ -292,15 +292,26 @@ def _track(path, where: str, value) -> list:
         raise DataFormatError(path, where, "must be a list of numbers") from None
 
 
+def read_json(path, what: str):
+    """The parsed JSON of the file ``path``; ``what`` names it in the errors.
+
+    Raises:
+        FileNotFoundError: no such file.
+        DataFormatError: not UTF-8 JSON (names the file).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: {what} not found")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataFormatError(path, "json", f"not valid JSON ({exc})") from None
+
+
 def load_system_result(path) -> SystemResult:
     """Read ``system_*.json``: ``{"camera_calibration": {vp1, vp2, pp, scale}, "cars": [{id, frames, posX, posY}]}``."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: system result not found")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DataFormatError(path, "json", f"not valid JSON ({exc})") from None
+    data = read_json(path, "system result")
     if not isinstance(data, dict):
         raise DataFormatError(path, "root", f"must be an object, got {type(data).__name__}")
     calib = data.get("camera_calibration")
