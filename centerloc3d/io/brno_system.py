@@ -42,7 +42,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from ..geometry import CameraModel
-from .brnocompspeed import SystemResult, read_json
+from .brnocompspeed import SystemResult, checked_records, read_json
 from .files import DataFormatError, write_text_atomic
 
 TOP_KEYS = ("camera_calibration", "cars")
@@ -144,16 +144,8 @@ def _coordinate(path, where: str, value):
 
 def _cars(path, cars_in) -> list[dict]:
     """Check the ``cars`` list; returns ``[{"frames": [int], "id": int, "posX": [px], "posY": [px], ...}]``."""
-    if not isinstance(cars_in, (list, tuple)):
-        raise DataFormatError(path, "cars", f"must be a list of cars, got {type(cars_in).__name__}")
     cars, seen = [], {}
-    for i, car in enumerate(cars_in):
-        where = f"cars[{i}]"
-        if not isinstance(car, Mapping):
-            raise DataFormatError(path, where, f"must be an object {{frames, id, posX, posY}}, got {type(car).__name__}")
-        for key in SYSTEM_CAR_KEYS:
-            if key not in car:
-                raise DataFormatError(path, f"{where}.{key}", "missing")
+    for i, (where, car) in enumerate(checked_records(path, cars_in, "cars", SYSTEM_CAR_KEYS)):
         item = dict(car)  # other keys (a system's extras) are kept as they are
         item["id"] = _integer(path, f"{where}.id", car["id"])
         if item["id"] in seen:

@@ -28,6 +28,7 @@ import pickle
 import pickletools
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 
@@ -214,16 +215,8 @@ def validate_gt(gt, path="<gt_data>") -> dict:
         out["invalidLanes"] = {int(v) for v in gt["invalidLanes"]}
     except (TypeError, ValueError):
         raise DataFormatError(path, "invalidLanes", f"must be a set of lane indices, got {gt['invalidLanes']!r}") from None
-    if not isinstance(gt["cars"], (list, tuple)):
-        raise DataFormatError(path, "cars", f"must be a list, got {type(gt['cars']).__name__}")
     cars = []
-    for i, car in enumerate(gt["cars"]):
-        where = f"cars[{i}]"
-        if not isinstance(car, dict):
-            raise DataFormatError(path, where, f"must be a dict, got {type(car).__name__}")
-        for key in CAR_KEYS:
-            if key not in car:
-                raise DataFormatError(path, f"{where}.{key}", "missing")
+    for where, car in checked_records(path, gt["cars"], "cars", CAR_KEYS):
         item = dict(car)
         try:
             item["carId"] = int(car["carId"])
@@ -290,6 +283,21 @@ def _track(path, where: str, value) -> list:
         return [float(v) for v in value]
     except (TypeError, ValueError):
         raise DataFormatError(path, where, "must be a list of numbers") from None
+
+
+def checked_records(path, records, field: str, keys):
+    """``(where, record)`` for each record of the list ``records`` (the file's ``field``), each checked to be a
+    mapping holding every one of ``keys`` (``where`` is ``field[i]``, for the errors, which name the file)."""
+    if not isinstance(records, (list, tuple)):
+        raise DataFormatError(path, field, f"must be a list, got {type(records).__name__}")
+    for i, record in enumerate(records):
+        where = f"{field}[{i}]"
+        if not isinstance(record, Mapping):
+            raise DataFormatError(path, where, f"must be a mapping with {', '.join(keys)}, got {type(record).__name__}")
+        for key in keys:
+            if key not in record:
+                raise DataFormatError(path, f"{where}.{key}", "missing")
+        yield where, record
 
 
 def read_json(path, what: str):
