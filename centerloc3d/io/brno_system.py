@@ -42,7 +42,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from ..geometry import CameraModel
-from .brnocompspeed import SystemResult, checked_records, read_json
+from .brnocompspeed import SystemResult, checked_mapping, checked_records, read_json
 from .files import DataFormatError, write_text_atomic
 
 TOP_KEYS = ("camera_calibration", "cars")
@@ -179,12 +179,7 @@ def validate_system_output(data, path="<system output>") -> dict:
     ``posX`` / ``posY`` not finite numbers, lists of different lengths or
     empty. Extra keys are kept.
     """
-    if not isinstance(data, Mapping):
-        raise DataFormatError(path, "root", f"must be an object {{camera_calibration, cars}}, got {type(data).__name__}")
-    for key in TOP_KEYS:
-        if key not in data:
-            raise DataFormatError(path, key, "missing")
-    out = dict(data)
+    out = dict(checked_mapping(path, "root", data, TOP_KEYS))
     out["camera_calibration"] = _calibration(path, "camera_calibration", data["camera_calibration"])
     _camera(path, out["camera_calibration"], (1920, 1080))  # vanishing points of some camera
     out["cars"] = _cars(path, data["cars"])

@@ -184,12 +184,7 @@ def validate_gt(gt, path="<gt_data>") -> dict:
     int, videoTime float s}], ``speed`` km/h float, ``valid`` bool, other keys
     kept), ``fps`` float, ``invalidLanes`` set of int. Extra top-level keys are kept.
     """
-    if not isinstance(gt, dict):
-        raise DataFormatError(path, "root", f"must be a dict, got {type(gt).__name__}")
-    for key in GT_KEYS:
-        if key not in gt:
-            raise DataFormatError(path, key, "missing")
-    out = dict(gt)
+    out = dict(checked_mapping(path, "root", gt, GT_KEYS))
     dms = gt["distanceMeasurement"]
     if not isinstance(dms, (list, tuple)) or not dms:
         raise DataFormatError(path, "distanceMeasurement", "must be a non-empty list of {p1, p2, distance, toVP1}")
@@ -292,12 +287,19 @@ def checked_records(path, records, field: str, keys):
         raise DataFormatError(path, field, f"must be a list, got {type(records).__name__}")
     for i, record in enumerate(records):
         where = f"{field}[{i}]"
-        if not isinstance(record, Mapping):
-            raise DataFormatError(path, where, f"must be a mapping with {', '.join(keys)}, got {type(record).__name__}")
-        for key in keys:
-            if key not in record:
-                raise DataFormatError(path, f"{where}.{key}", "missing")
-        yield where, record
+        yield where, checked_mapping(path, where, record, keys)
+
+
+def checked_mapping(path, where: str, value, keys) -> Mapping:
+    """``value``, checked to be a mapping holding every one of ``keys`` (errors name the file and
+    ``where.key``; ``where`` is ``"root"`` for the file's top level, whose keys are named alone)."""
+    if not isinstance(value, Mapping):
+        raise DataFormatError(path, where, f"must be a mapping with {', '.join(keys)}, got {type(value).__name__}")
+    prefix = "" if where == "root" else f"{where}."
+    for key in keys:
+        if key not in value:
+            raise DataFormatError(path, f"{prefix}{key}", "missing")
+    return value
 
 
 def read_json(path, what: str):
