@@ -203,7 +203,7 @@ class SceneConfig:
         files = {}
         for key, path in zip(("plate", "road_mask"), self.background_paths()):
             if path is not None and path.is_file():
-                from .io.plates import file_digest
+                from .io.files import file_digest
 
                 files[key] = file_digest(path)
         if files:

@@ -1,6 +1,7 @@
 """File helpers shared by every writer and reader: atomic writes, safe paths, safe XML."""
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import tempfile
@@ -149,3 +150,12 @@ def require_complete_jpeg(path, data: bytes) -> bytes:
     if not jpeg_complete(data):
         raise DataFormatError(path, "image", "JPEG cut short (no end-of-image marker after its image data)")
     return data
+
+
+def file_digest(path) -> str:
+    """SHA-256 of a file's bytes (hex), read in 1 MiB chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()

@@ -8,7 +8,6 @@ errors name the file.
 """
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -59,10 +58,4 @@ def read_road_mask(path, image_size) -> np.ndarray:
     return mask
 
 
-def file_digest(path) -> str:
-    """SHA-256 of a file's bytes (hex)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+

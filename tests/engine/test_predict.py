@@ -21,21 +21,12 @@ EXE = Path(sys.executable).with_name("centerloc3d")
 # even from an untrained network.
 
 @pytest.fixture(scope="session")
-def trained(tmp_path_factory, small_dataset, train_config_text):
+def trained(one_step_checkpoint):
     """A scene, 4 generated frames and a checkpoint trained one step on them."""
-    from centerloc3d.engine.config import load_train_config
-    from centerloc3d.engine.train import train
-
-    tmp = tmp_path_factory.mktemp("predict")
-    scene, root = small_dataset("predscene", 4, tilt=0.30, along=60, traffic="{vehicles: [4, 8]}")
-    cfg = tmp / "cfg.yaml"
-    cfg.write_text(train_config_text(root, epochs=1, frozen=0, steps=1))
-    run = tmp / "run"
-    train(load_train_config(cfg), run, progress=False)
-    (run / "last.pt").unlink()  # the same weights as best.pt after one epoch; spare the disk
+    scene, root, ckpt = one_step_checkpoint("predscene")
     camera = load_scene(scene).camera_model()
     assert camera.vanishing_point()[1] < 0, "the test relies on the horizon lying above the image"
-    return SimpleNamespace(scene=scene, root=root, ckpt=run / "best.pt", calib=root / "Calib" / "predscene.xml",
+    return SimpleNamespace(scene=scene, root=root, ckpt=ckpt, calib=root / "Calib" / "predscene.xml",
                            images=sorted((root / "JPEGImages").glob("*.jpg")), camera=camera)
 
 
