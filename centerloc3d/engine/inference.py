@@ -79,14 +79,15 @@ class Predictor:
                   one_class_per_peak=bool(ev.get("one_class_per_peak", False)))
         kw.update({k: v for k, v in overrides.items() if v is not None})
         if runtime == "onnxruntime":
-            from .onnx_export import OnnxRuntimeRunner, cached_export, file_sha256
+            from ..io.files import file_digest
+            from .onnx_export import OnnxRuntimeRunner, cached_export
 
             if onnx is None:
                 runner = OnnxRuntimeRunner(cached_export(checkpoint, model, kw["input_size"], dynamic_batch))
             else:
                 runner = OnnxRuntimeRunner(onnx)
                 sha = runner.metadata.get("centerloc3d.checkpoint_sha256")
-                if sha is not None and sha != file_sha256(checkpoint):
+                if sha is not None and sha != file_digest(checkpoint):
                     raise ValueError(f"--onnx {onnx}: exported from another checkpoint than {checkpoint} "
                                      f"(export it again with 'centerloc3d export')")
             kw["input_size"] = runner.input_size  # the exported graph's (the checkpoint's unless export --input-size)

@@ -31,9 +31,6 @@ OPSET = 17
 INPUT_DIVISOR = 32
 
 
-file_sha256 = file_digest  # the checkpoint's SHA-256 (hex)
-
-
 def check_runtime(runtime: str) -> str:
     if runtime not in RUNTIMES:
         raise ValueError(f"--runtime: unknown runtime {runtime!r} (choose from {', '.join(RUNTIMES)})")
@@ -98,20 +95,20 @@ def export_checkpoint(checkpoint, out, input_size=None, dynamic_batch: bool = Fa
     checkpoint = Path(checkpoint)
     model, cfg = load_model(checkpoint, "cpu")
     size = input_size if input_size is not None else cfg.get("data", {}).get("input_size", (512, 512))
-    return export_model(model, out, size, dynamic_batch, metadata={"checkpoint_sha256": file_sha256(checkpoint)})
+    return export_model(model, out, size, dynamic_batch, metadata={"checkpoint_sha256": file_digest(checkpoint)})
 
 
 def cache_path(checkpoint, input_size, dynamic_batch: bool, sha256: str | None = None) -> Path:
     """The cache file of an on-the-fly export, next to the checkpoint, keyed by its hash, the input size and the batch mode."""
     checkpoint = Path(checkpoint)
-    sha = sha256 or file_sha256(checkpoint)
+    sha = sha256 or file_digest(checkpoint)
     w, h = check_input_size(input_size)
     return checkpoint.with_name(f"{checkpoint.stem}.{sha[:16]}.{w}x{h}.{'dynbatch' if dynamic_batch else 'batch1'}.onnx")
 
 
 def cached_export(checkpoint, model: nn.Module, input_size, dynamic_batch: bool) -> Path:
     """The cached ONNX export of ``checkpoint`` (``model`` its network), written when missing."""
-    sha = file_sha256(checkpoint)
+    sha = file_digest(checkpoint)
     path = cache_path(checkpoint, input_size, dynamic_batch, sha)
     if not path.is_file():
         export_model(model, path, input_size, dynamic_batch, metadata={"checkpoint_sha256": sha})

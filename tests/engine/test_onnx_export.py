@@ -17,7 +17,8 @@ pytest.importorskip("onnx")
 from centerloc3d.data.dataset import normalize_image  # noqa: E402
 from centerloc3d.data.transforms import to_input_size  # noqa: E402
 from centerloc3d.engine.inference import Predictor, _bare_sample, load_model  # noqa: E402
-from centerloc3d.engine.onnx_export import OnnxRuntimeRunner, cache_path, export_checkpoint, file_sha256  # noqa: E402
+from centerloc3d.engine.onnx_export import OnnxRuntimeRunner, cache_path, export_checkpoint  # noqa: E402
+from centerloc3d.io.files import file_digest  # noqa: E402
 
 EXE = Path(sys.executable).with_name("centerloc3d")
 
@@ -50,7 +51,7 @@ def test_exported_heads_match_torch_dynamic_batch_1_and_3(trained, tmp_path):
     assert r.returncode == 0, r.stderr
     model, _ = load_model(trained.ckpt)
     runner = OnnxRuntimeRunner(out)
-    assert runner.batch is None and runner.metadata["centerloc3d.checkpoint_sha256"] == file_sha256(trained.ckpt)
+    assert runner.batch is None and runner.metadata["centerloc3d.checkpoint_sha256"] == file_digest(trained.ckpt)
     for n in (1, 3):
         x = _inputs(trained, n)
         with torch.no_grad():
@@ -120,7 +121,7 @@ def test_cache_is_reused_and_rebuilt_when_the_checkpoint_changes(trained, tmp_pa
     torch.save(state, ckpt)
     p3 = Predictor.from_checkpoint(ckpt, runtime="onnxruntime")
     assert p3.runner.path != cached and p3.runner.path.is_file()
-    assert p3.runner.metadata["centerloc3d.checkpoint_sha256"] == file_sha256(ckpt)
+    assert p3.runner.metadata["centerloc3d.checkpoint_sha256"] == file_digest(ckpt)
     x = _inputs(trained, 1)
     diff = p3.runner(x)["size"] - p1.runner(x)["size"]
     np.testing.assert_allclose(diff.numpy(), 1.0, atol=1e-4)
