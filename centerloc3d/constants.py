@@ -14,6 +14,6 @@ from __future__ import annotations
 
 CLASS_NAMES: tuple[str, ...] = ("Car", "Truck", "Bus")
 OUTPUT_STRIDE: int = 4
-VEHICLE_STYLES: tuple[str, ...] = ("box", "shaped")
+VEHICLE_STYLES: tuple[str, ...] = ("box", "shaped", "detailed")
 
 __all__ = ["CLASS_NAMES", "OUTPUT_STRIDE", "VEHICLE_STYLES"]

@@ -55,6 +55,15 @@ class Detections:
         """Class names of the detections."""
         return [self.class_names[int(c)] for c in self.cls]
 
+    def select(self, keep) -> "Detections":
+        """The detections where ``keep`` (``(N,)`` bool mask or integer indices) holds, in that order."""
+        keep = np.asarray(keep)
+        if keep.dtype == bool and keep.shape != (len(self),):
+            raise ValueError(f"select: a mask of shape {keep.shape} for {len(self)} detections")
+        return Detections(cls=self.cls[keep], score=self.score[keep], centroid2d=self.centroid2d[keep],
+                          vertex2d=self.vertex2d[keep], dims=self.dims[keep], center3d=self.center3d[keep],
+                          box3d=self.box3d[keep], class_names=self.class_names)
+
 
 def _apply_homography(A: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
     """``A (B, 3, 3)`` applied to ``points (B, M, 2)`` (homogeneous, then dehomogenised)."""

@@ -35,6 +35,9 @@ class CameraSection:
     principal_point: tuple[float, ...] | None = field(default=None, metadata=spec(length=2))
     roll: float = field(default=0.0, metadata=spec(gt=-math.pi / 4, lt=math.pi / 4))
     calib_file: str | None = None
+    render_scale: float = field(default=1.0, metadata=spec(gt=0, le=1, doc=(
+        "frames are rendered at image_size x render_scale with the camera scaled to them (pixel centres kept: "
+        "u' = s (u + 0.5) - 0.5), the plate and road mask resized; 0.5 renders a 1920x1080 view 4x faster")))
 
     def check(self):
         given = [k for k in ("focal", "tilt", "pan", "height") if getattr(self, k) is not None]
@@ -131,6 +134,12 @@ class AppearanceSection:
     blur: Range = field(default_factory=lambda: Range(0.0, 0.7), metadata=spec(ge=0, le=5, doc="Gaussian sigma, px"))
     exposure: Range = field(default_factory=lambda: Range(0.9, 1.1), metadata=spec(gt=0, le=3))
     jpeg_quality: Range = field(default_factory=lambda: Range(85, 95), metadata=spec(ge=10, le=100))
+    sky_light: Range = field(default_factory=lambda: Range(0.0, 0.0), metadata=spec(ge=0, le=1, doc=(
+        "light from an overcast sky (lambert shading): + sky_light (1 + n_z) / 2, roofs and bonnets brighter than sides")))
+    contact_shadow: Range = field(default_factory=lambda: Range(0.0, 0.0), metadata=spec(ge=0, le=1, doc=(
+        "darkening of the ground under each vehicle (simgen.shadows; 0 = none)")))
+    sun_shadow: Range = field(default_factory=lambda: Range(0.0, 0.0), metadata=spec(ge=0, le=1, doc=(
+        "darkening of the ground in each vehicle's sun shadow, drawn in the image (simgen.shadows; 0 = none)")))
 
 
 @dataclass(frozen=True)
@@ -165,7 +174,15 @@ class SceneConfig:
     source: str = field(default="", compare=False, metadata=spec(doc="file the scene was read from (set by the loader)"))
 
     def camera_model(self) -> CameraModel:
-        """The scene's :class:`CameraModel` (from the parameters or the calibration file)."""
+        """The camera the frames are rendered with: :meth:`source_camera_model` scaled by ``camera.render_scale``."""
+        camera = self.source_camera_model()
+        s = float(self.camera.render_scale)
+        if s == 1.0:
+            return camera
+        return camera.scaled(s)
+
+    def source_camera_model(self) -> CameraModel:
+        """The scene's :class:`CameraModel` at ``camera.image_size`` (from the parameters or the calibration file)."""
         cam = self.camera
         if cam.calib_file is None:
             return CameraModel(cam.focal, cam.tilt, cam.pan, cam.height, cam.image_size, cam.principal_point, cam.roll)
@@ -184,10 +201,17 @@ class SceneConfig:
                 None if bg.road_mask is None else self.resolve_path(bg.road_mask))
 
     def region_bounds(self, camera: CameraModel | None = None) -> tuple[float, float, float, float]:
-        """``(x_min, x_max, y_min, y_max)`` of the region of interest (m)."""
+        """``(x_min, x_max, y_min, y_max)`` of the region of interest (m).
+
+        Without ``region.start`` the region starts at the road seen at the
+        bottom of the image of ``camera``, at the source size (so a scene
+        rendered at a ``render_scale`` has the same region and traffic).
+        """
         camera = camera or self.camera_model()
         start = self.region.start
         if start is None:
+            if self.camera.render_scale != 1.0:
+                camera = self.source_camera_model()
             w, h = camera.image_size
             start = max(float(camera.backproject([[w / 2.0, h - 1.0]], 0.0)[0, 1]), 0.0)
         cx = self.region.center_x
@@ -236,7 +260,7 @@ def _check_background(scene: SceneConfig, camera: CameraModel, path) -> None:
         if file is None:
             continue
         try:
-            read(file, camera.image_size)
+            read(file, scene.camera.image_size)  # the files are at the source size; render_scale resizes them
         except (ValueError, OSError) as exc:
             hint = scene.background.plate_command
             if key == "background.plate" and hint and not file.is_file():

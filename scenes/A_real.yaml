@@ -49,7 +49,9 @@ road:
     - {lanes: 3, direction: toward, offset: 3.24}
     - {lanes: 2, direction: away, offset: 18.75}
   shoulder: 1.0
-traffic: {vehicles: [6, 16], congestion: [0.0, 0.4], style: shaped, lateral_std: 0.15}
-# overcast: soft light, no shadows; the plate already carries the real camera's noise
-appearance: {sun_elevation: [30, 70], sun_intensity: [0.8, 1.8], ambient: [0.5, 0.7], shadows: false,
-             noise_std: [0, 1.5], blur: [0, 0.5], exposure: [0.95, 1.05], jpeg_quality: [85, 95]}
+traffic: {vehicles: [6, 16], congestion: [0.0, 0.4], style: detailed, lateral_std: 0.15}
+# overcast: light mostly from the sky (roofs, bonnets and windscreens brighter than the sides), a soft dark
+# contact shadow under every vehicle, no sun shadows; the plate already carries the real camera's noise
+appearance: {sun_elevation: [40, 80], sun_intensity: [0.5, 1.2], ambient: [0.35, 0.5], sky_light: [0.3, 0.5],
+             contact_shadow: [0.6, 0.85], shadows: false,
+             noise_std: [0, 1.5], blur: [0.3, 0.9], exposure: [0.95, 1.05], jpeg_quality: [80, 95]}

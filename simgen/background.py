@@ -27,13 +27,25 @@ class Background:
 _CACHE: dict = {}
 
 
-def _read_cached(reader, path: Path, image_size) -> np.ndarray:
+def _resized(image: np.ndarray, image_size, nearest: bool) -> np.ndarray:
+    """``image`` at ``image_size`` ``(W, H)``: OpenCV's area resize (pixel centres ``u' = s (u + 0.5) - 0.5``,
+    as :meth:`CameraModel.scaled`), nearest neighbour for a boolean mask."""
+    import cv2
+
+    if tuple(image.shape[1::-1]) == tuple(image_size):
+        return image
+    if nearest:
+        return cv2.resize(image.astype(np.uint8), tuple(image_size), interpolation=cv2.INTER_NEAREST).astype(bool)
+    return cv2.resize(image, tuple(image_size), interpolation=cv2.INTER_AREA)
+
+
+def _read_cached(reader, path: Path, source_size, image_size) -> np.ndarray:
     stat = path.stat()
-    key = (reader.__name__, str(path.resolve()), stat.st_mtime_ns, stat.st_size, tuple(image_size))
+    key = (reader.__name__, str(path.resolve()), stat.st_mtime_ns, stat.st_size, tuple(source_size), tuple(image_size))
     if key not in _CACHE:
         for old in [k for k in _CACHE if k[:2] == key[:2]]:  # the file changed: forget its old content
             del _CACHE[old]
-        image = reader(path, image_size)
+        image = np.ascontiguousarray(_resized(reader(path, source_size), image_size, nearest=reader is read_road_mask))
         image.setflags(write=False)
         _CACHE[key] = image
     return _CACHE[key]
@@ -42,15 +54,18 @@ def _read_cached(reader, path: Path, image_size) -> np.ndarray:
 def scene_background(scene, image_size) -> Background | None:
     """The plate and road mask of ``scene`` (a :class:`centerloc3d.scene.SceneConfig`) at ``image_size`` ``(W, H)``.
 
-    None when the scene has neither. Raises (naming the file) when one is
-    missing, unreadable or of another size: :func:`centerloc3d.scene.load_scene`
-    checks the same, so a loaded scene only fails here if its files changed.
+    The files must have the scene's ``camera.image_size``; they are resized to
+    ``image_size`` (the rendered size, ``camera.render_scale`` times it). None
+    when the scene has neither. Raises (naming the file) when one is missing,
+    unreadable or of another size: :func:`centerloc3d.scene.load_scene` checks
+    the same, so a loaded scene only fails here if its files changed.
     """
     plate_path, mask_path = scene.background_paths()
     if plate_path is None and mask_path is None:
         return None
-    plate = None if plate_path is None else _read_cached(read_plate, plate_path, image_size)
-    mask = None if mask_path is None else _read_cached(read_road_mask, mask_path, image_size)
+    source = scene.camera.image_size
+    plate = None if plate_path is None else _read_cached(read_plate, plate_path, source, image_size)
+    mask = None if mask_path is None else _read_cached(read_road_mask, mask_path, source, image_size)
     return Background(plate=plate, road_mask=mask)
 
 

@@ -24,6 +24,7 @@ from centerloc3d.scene import SceneConfig
 
 from .background import composite, scene_background
 from .labels import label_vehicles
+from .shadows import darken, ground_shadow_mask, sun_direction
 from .traffic import sample_traffic
 from .world import build_world
 
@@ -41,9 +42,13 @@ class Frame:
 
 
 def frame_streams(seed: int, index: int) -> dict[str, np.random.Generator]:
-    """Independent random streams of one frame (traffic, meshes, world, look)."""
-    children = np.random.SeedSequence([int(seed), int(index)]).spawn(4)
-    return dict(zip(("traffic", "meshes", "world", "look"), (np.random.default_rng(c) for c in children)))
+    """Independent random streams of one frame (traffic, meshes, world, look, ground).
+
+    ``ground`` (sky light and shadow strengths) came last: a child's stream
+    depends only on its index, so the first four are those of earlier versions.
+    """
+    children = np.random.SeedSequence([int(seed), int(index)]).spawn(5)
+    return dict(zip(("traffic", "meshes", "world", "look", "ground"), (np.random.default_rng(c) for c in children)))
 
 
 def image_id(scene: SceneConfig, index: int) -> str:
@@ -174,16 +179,26 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
         parts = vehicle_parts(veh.type, veh.dims, scene.traffic.style, rng["meshes"])
         placed.append((parts, pose_matrix(veh.center, veh.dims, veh.yaw)))
     light = sample_light(scene, rng["look"])
+    a = scene.appearance
+    light["sky"] = a.sky_light.sample(rng["ground"])
+    contact, sun = a.contact_shadow.sample(rng["ground"]), a.sun_shadow.sample(rng["ground"])
     t1 = time.perf_counter()
-    out = renderer.render(camera, world, placed, light, shadows=scene.appearance.shadows)
+    out = renderer.render(camera, world, placed, light, shadows=a.shadows)
     t2 = time.perf_counter()
     labels = label_vehicles(camera, vehicles, out.instances)
     t3 = time.perf_counter()
+    shadow = None
+    if vehicles and (contact > 0 or sun > 0):
+        boxes = np.array([[*v.center, *v.dims, v.yaw] for v in vehicles])
+        shadow = ground_shadow_mask(camera, boxes, contact, sun, sun_direction(light))
     if plate is None:
         color = add_sky(out.color, out.alpha, camera, world.sky_top, world.sky_horizon)  # the frame owns out.color
+        if shadow is not None:  # on the rendered ground only, never on a vehicle
+            shadow[out.instances > 0] = 0.0
+            color = darken(color, shadow)
     else:
         coverage = out.coverage if out.coverage is not None else np.where(out.alpha, 255, 0).astype(np.uint8)
-        color = composite(plate, out.color, coverage)
+        color = composite(darken(plate, shadow), out.color, coverage)
     image, quality = camera_effects(color, scene, rng["look"], out=color)
     t4 = time.perf_counter()
     iid = image_id(scene, index)

@@ -12,13 +12,14 @@ centres at half-integers while the camera model puts them at integers
 """
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from centerloc3d.geometry import CameraModel
+
+from .shadows import sun_direction
 
 BACKENDS = ("egl", "osmesa")
 SHADINGS = ("lambert", "pbr")
@@ -172,24 +173,27 @@ class Renderer:
                 normals = np.repeat(m.face_normals, 3, axis=0) @ pose[:3, :3].T
                 faces = np.arange(len(positions)).reshape(-1, 3)
                 items.append(("vehicle", int(k), positions, faces, normals, None,
-                              (part.color, None, part.roughness, part.metallic, False)))
+                              (part.color, None, part.roughness, part.metallic, False), part.glow))
         surfaces = sorted(world.surfaces, key=lambda srf: not srf.occluder)  # stable: occluders first
         for srf in surfaces:
             items.append(("occluder" if srf.occluder else "world", None, srf.positions, srf.faces, srf.normals, srf.uv,
-                          (srf.color, srf.texture, srf.roughness, srf.metallic, not srf.closed)))
-        el, az = math.radians(light["sun_elevation"]), math.radians(light["sun_azimuth"])
-        to_sun = np.array([math.cos(el) * math.sin(az), math.cos(el) * math.cos(az), math.sin(el)])
+                          (srf.color, srf.texture, srf.roughness, srf.metallic, not srf.closed), 0.0))
+        to_sun = sun_direction(light)
+        sky = float(light.get("sky", 0.0))
         vehicle_nodes = [[] for _ in vehicles]
         occluders = []
         n = len(items)
-        for i, (kind, k, positions, faces, normals, uv, mat) in enumerate(items):
+        for i, (kind, k, positions, faces, normals, uv, mat, glow) in enumerate(items):
             offset = C - np.array([0.0, 0.0, _ORDER_BASE + (n - i) * _ORDER_STEP])
             pose = np.eye(4)
             pose[:3, 3] = offset
             shade = None
             if self.shading == "lambert":
                 lit = np.clip(np.asarray(normals) @ to_sun, 0.0, None) if mat[4] is False else np.abs(np.asarray(normals) @ to_sun)
-                shade = (amb + LAMBERT_GAIN * light["sun_intensity"] * lit).astype(np.float32)
+                shade = amb + LAMBERT_GAIN * light["sun_intensity"] * lit
+                if sky > 0:  # overcast sky: light from above, none from below
+                    shade = shade + sky * 0.5 * (1.0 + np.clip(np.asarray(normals)[:, 2], -1.0, 1.0))
+                shade = np.maximum(shade, glow).astype(np.float32)  # lamps: lit whatever the light
             node = scene.add(self._mesh(positions - offset, faces, normals, uv, *mat, shade=shade), pose=pose)
             if kind == "vehicle":
                 vehicle_nodes[k].append(node)

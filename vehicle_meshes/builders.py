@@ -61,6 +61,7 @@ class Part:
     metallic: float
     roughness: float
     name: str
+    glow: float = 0.0  # lamps: the least shading factor of the part in the lambert shading (1: as bright as its colour)
 
 
 def _check_dims(dims) -> np.ndarray:
@@ -268,12 +269,17 @@ def shaped_parts(vehicle_type: str, dims, rng: np.random.Generator) -> list[Part
 
 
 def vehicle_parts(vehicle_type: str, dims, style: str, rng: np.random.Generator) -> list[Part]:
-    """The parts of one vehicle: ``style`` is ``'box'`` (:func:`box_parts`) or ``'shaped'`` (:func:`shaped_parts`)."""
+    """The parts of one vehicle: ``style`` is ``'box'`` (:func:`box_parts`), ``'shaped'`` (:func:`shaped_parts`)
+    or ``'detailed'`` (:mod:`vehicle_meshes.detailed`: body types, sky-reflecting glass, number plates)."""
     check_vehicle_type(vehicle_type)
     if style == "box":
         return box_parts(dims, rng)
     if style == "shaped":
         return shaped_parts(vehicle_type, dims, rng)
+    if style == "detailed":
+        from .detailed import DETAILED
+
+        return DETAILED[vehicle_type](*(float(v) for v in _check_dims(dims)), rng)
     raise ValueError(f"unknown vehicle style {style!r}; expected one of {', '.join(STYLES)}")
 
 

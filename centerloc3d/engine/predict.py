@@ -185,10 +185,15 @@ def video_source(path: Path, stride: int = 1, max_frames: int | None = None) -> 
 class _Cameras:
     """The camera of each frame: from a scene (one image size) or a calibration file (read per image size)."""
 
-    def __init__(self, calib=None, scene=None):
+    def __init__(self, calib=None, scene=None, ground=None):
         if (calib is None) == (scene is None):
             raise ValueError("give exactly one of --calib (calibration XML / BrnoCompSpeed JSON) and --scene (scene YAML)")
         self.calib, self.scene_path = (Path(calib) if calib is not None else None), (Path(scene) if scene is not None else None)
+        self.kitti = self.calib is not None and self.calib.suffix.lower() == ".txt"  # a KITTI / Rope3D calib (P2)
+        if self.kitti != (ground is not None):
+            raise ValueError("a KITTI calib (.txt) needs its ground plane (--denorm a_b_c_d.txt or --camera-height H), "
+                             "and only a KITTI calib takes one")
+        self.ground = ground
         self._cache: dict[tuple[int, int], tuple] = {}
         if self.scene_path is not None:
             from ..scene import load_scene
@@ -214,8 +219,14 @@ class _Cameras:
             name = self.scene_name
         else:
             from ..io.calib_files import read_camera_file
+            from ..io.kitti_camera import read_kitti_camera
 
-            cam = read_camera_file(self.calib, size)
+            if self.kitti:  # ground: a denorm file, or the camera height (m) of the level plane y = H
+                is_height = isinstance(self.ground, (int, float))
+                cam = read_kitti_camera(self.calib, size, denorm=None if is_height else self.ground,
+                                        camera_height=self.ground if is_height else None)[0]
+            else:
+                cam = read_camera_file(self.calib, size)
             name = self.calib.stem if not self._cache else f"{self.calib.stem}_{size[0]}x{size[1]}"
         self._cache[size] = (cam, name)
         return cam, name
@@ -467,14 +478,17 @@ class _Tally:
     batch_times: list = field(default_factory=list)
 
 
-def _run_batch(predictor, pending: list, writers: list[OutputWriter], tally: _Tally, bar) -> None:
-    """Run the network on ``pending`` ``(frame, camera, calib name)`` triples, hand each result to every writer, clear it."""
+def _run_batch(predictor, pending: list, writers: list[OutputWriter], tally: _Tally, bar, select=None) -> None:
+    """Run the network on ``pending`` ``(frame, camera, calib name)`` triples, hand each result (kept by
+    ``select(det, camera, frame) -> det`` when given) to every writer, clear it."""
     if not pending:
         return
     dets = predictor([f.image for f, _, _ in pending], [cam.P for _, cam, _ in pending])
     tally.network_seconds += predictor.last_seconds
     tally.batch_times.append((len(pending), predictor.last_seconds))
     for (frame, cam, calib_name), det in zip(pending, dets):
+        if select is not None:
+            det = select(det, cam, frame)
         for writer in writers:
             writer.frame(frame, cam, calib_name, det)
         tally.frames += 1
@@ -509,7 +523,7 @@ def _check_positive(name: str, value, allow_none: bool = False) -> None:
 def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int = 1, stride: int = 1,
             max_frames: int | None = None, video_out: bool = True, progress: bool = True,
             score_threshold: float | None = None, K: int | None = None, device=None, brno_json=None,
-            runtime: str = "torch", onnx=None) -> PredictResult:
+            runtime: str = "torch", onnx=None, ground=None, select=None) -> PredictResult:
     """Run a checkpoint over an image, a folder of images or a video and write the results under ``out_dir``.
 
     Args:
@@ -517,7 +531,8 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
         input_path: an image (.jpg/.jpeg/.png/.bmp), a folder of them (sorted by name) or a video
             (.mp4/.avi/.mkv/.mov or anything ``cv2.VideoCapture`` reads).
         out_dir: output folder (see the module's docstring); existing files of the same names are replaced.
-        calib: official calibration XML or BrnoCompSpeed JSON (read for each image size).
+        calib: official calibration XML or BrnoCompSpeed JSON (read for each image size), or a KITTI /
+            Rope3D calib ``.txt`` (its P2) over ``ground`` (:func:`centerloc3d.io.kitti_camera.read_kitti_camera`).
         scene: scene YAML whose camera is used; the frames must have its image size.
         batch: images per network call.
         stride: every ``stride``-th frame (or image of a folder).
@@ -531,6 +546,10 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
         runtime: ``'torch'`` or ``'onnxruntime'`` (CPU); the same resize, crop, normalisation and decoding for both.
         onnx: for ``runtime='onnxruntime'``, a model written by ``centerloc3d export`` of this checkpoint; None:
             the checkpoint is exported into a cache file next to it (keyed by its hash, input size, batch mode).
+        ground: with a KITTI calib only: its ground plane, a Rope3D ``denorm`` file (path) or the camera
+            height in metres (a number: the level plane ``y = H``).
+        select: ``select(detections, camera, frame) -> detections``: which detections every writer gets
+            (e.g. :class:`~centerloc3d.engine.pseudo_label.PseudoLabelChecks`); None keeps them all.
 
     Returns:
         A :class:`PredictResult`; ``result.summary()`` is the one-line report.
@@ -556,7 +575,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             raise ValueError(f"--onnx needs --runtime onnxruntime (got --runtime {runtime})")
         if not Path(onnx).is_file():
             raise FileNotFoundError(f"--onnx {onnx}: ONNX file not found")
-    cameras = _Cameras(calib, scene)
+    cameras = _Cameras(calib, scene, ground)
     source = open_input(input_path, int(stride), None if max_frames is None else int(max_frames))
     out = Path(out_dir)
     as_video = source.kind == "video" and video_out
@@ -599,8 +618,8 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
                         written_calibs.add(calib_name)
                     pending.append((frame, cam, calib_name))
                     if len(pending) >= batch:
-                        _run_batch(predictor, pending, writers, tally, bar)
-                _run_batch(predictor, pending, writers, tally, bar)
+                        _run_batch(predictor, pending, writers, tally, bar, select)
+                _run_batch(predictor, pending, writers, tally, bar, select)
             except KeyboardInterrupt:  # Ctrl-C on a long video: keep (and close properly) what is done
                 interrupted = True
                 pending.clear()

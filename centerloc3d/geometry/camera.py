@@ -240,6 +240,24 @@ class CameraModel:
         fields.update(changes)
         return CameraModel(**fields)
 
+    def scaled(self, scale: float) -> "CameraModel":
+        """The camera of this camera's image resized by ``scale`` (> 0) in both axes, image size rounded.
+
+        Pixel centres map as OpenCV's area resize maps them: ``u' = s (u + 0.5) - 0.5``.
+        A paper-form camera stays paper-form (focal and principal point scaled,
+        angles and height kept); a general matrix is transformed.
+        """
+        s = _check_finite("scale", scale)
+        if s <= 0:
+            raise ValueError(f"camera scale must be > 0, got {s}")
+        size = (max(1, int(round(self.image_size[0] * s))), max(1, int(round(self.image_size[1] * s))))
+        if self.has_parameters:
+            cx, cy = self.principal_point
+            return self.replace(focal=self.focal * s, principal_point=(s * (cx + 0.5) - 0.5, s * (cy + 0.5) - 0.5),
+                                image_size=size)
+        A = np.array([[s, 0.0, 0.5 * s - 0.5], [0.0, s, 0.5 * s - 0.5], [0.0, 0.0, 1.0]])
+        return self.transformed(A, size)
+
     # ------------------------------------------------------------------ geometry
     @property
     def K(self) -> np.ndarray:

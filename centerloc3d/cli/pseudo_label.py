@@ -1,0 +1,59 @@
+"""``centerloc3d pseudo-label``: confident, geometrically checked detections on unlabelled frames, as SVLD-3D labels."""
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("pseudo-label", help="label unlabelled frames with a checkpoint's confident detections that pass "
+                                            "geometric checks (SVLD-3D root for training)")
+    p.add_argument("input", metavar="INPUT", help="an image, a folder of images or a video")
+    p.add_argument("--checkpoint", required=True, help="checkpoint written by 'centerloc3d train'")
+    cam = p.add_mutually_exclusive_group(required=True)
+    cam.add_argument("--calib", help="camera: official calibration XML or BrnoCompSpeed system JSON")
+    cam.add_argument("--scene-camera", metavar="SCENE", help="camera: the camera of a scene YAML (frames of its size)")
+    p.add_argument("--out", required=True, help="output SVLD-3D root (JPEGImages, Annotations, Calib, vis, pseudo_labels.json)")
+    p.add_argument("--scene", default=None, help="scene YAML whose road extent (across) and region (along) a base point "
+                                                 "must lie in")
+    p.add_argument("--road-mask", default=None, help="road mask image of the frames' size (white = road): base points "
+                                                     "must project on it")
+    p.add_argument("--score-threshold", type=float, default=0.5, help="least score kept (default 0.5)")
+    p.add_argument("--size-tolerance", type=float, default=0.1,
+                   help="size within the type's prior range widened by this fraction (default 0.1)")
+    p.add_argument("--max-reprojection", type=float, default=0.15,
+                   help="regressed vs projected vertices, mean distance / 2D box diagonal (default 0.15)")
+    p.add_argument("--max-overlap", type=float, default=0.3, help="largest footprint IoU with a kept detection (default 0.3)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def checks_from_args(args, image_size=None):
+    """The :class:`~centerloc3d.engine.pseudo_label.PseudoLabelChecks` of the command line."""
+    from ..engine.pseudo_label import PseudoLabelChecks
+
+    road_x = road_y = mask = None
+    if args.scene is not None:
+        from ..scene import load_scene
+
+        scene = load_scene(args.scene)
+        road_x = scene.road.extent_x
+        _, _, y0, y1 = scene.region_bounds()
+        road_y = (y0, y1)
+    if args.road_mask is not None:
+        import cv2
+
+        from ..io.plates import read_road_mask
+
+        probe = cv2.imread(str(args.road_mask), cv2.IMREAD_GRAYSCALE)
+        mask = read_road_mask(args.road_mask, (probe.shape[1], probe.shape[0]) if probe is not None else (0, 0))
+    return PseudoLabelChecks(score_threshold=args.score_threshold, size_tolerance=args.size_tolerance,
+                             max_reprojection=args.max_reprojection, road_mask=mask, road_x=road_x, road_y=road_y,
+                             max_overlap=args.max_overlap)
+
+
+def run(args) -> int:
+    from ..engine.pseudo_label import pseudo_label
+
+    report = pseudo_label(args.checkpoint, args.input, args.out, checks_from_args(args), calib=args.calib,
+                          scene=args.scene_camera, progress=not args.quiet)
+    removed = ", ".join(f"{k} {v}" for k, v in report["removed"].items())
+    print(f"pseudo-labels: {report['kept']} kept on {report['frames']} frames (removed by check: {removed}) -> {args.out}")
+    return 0

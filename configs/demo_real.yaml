@@ -1,0 +1,35 @@
+# The CPU config of `make demo-real` (scripts/demo_real.py): scene A's REAL view (scenes/A_real.yaml: the
+# official calibration, a plate built from the real stills, detailed vehicles with sky-reflecting glass,
+# lamps, number plates and contact shadows), rendered at half size (960x540, `camera.render_scale: 0.5`).
+# The network sees rows 60-540 (`crop`: no labelled vehicle reaches above row 85) resized to 640x320, and
+# runs unchanged on the real 1920x1080 frames (the crop is a fraction, the camera each frame's own).
+# Same network and losses as configs/demo.yaml; trained on the synthetic frames (round 0), then fine-tuned
+# with the pseudo-labels of the unlabelled real frames mixed in (round 1, scripts/demo_real.py).
+seed: 0
+data:
+  train: [{root: runs/demo-real/data, split: train}]
+  val: [{root: runs/demo-real/data, split: val}]
+  input_size: [640, 320]
+  crop: [0.0, 0.1111, 1.0, 1.0]  # (left, top, right, bottom) fractions: rows 60-540 of 540
+  resize: resize
+  max_objects: 64
+  workers: 2
+model:
+  backbone: resnet18
+  fpn_channels: 128
+  upsample: bilinear
+loss:
+  weights: {size: 1.0}
+  class_weights: [1.0, 8.0, 3.0]  # Car, Truck, Bus
+augment: {enabled: true, color_jitter: 0.3, hue: 5, flip: 0.0, perspective: 0.0}
+schedule:
+  epochs: 3
+  frozen_epochs: 0
+  batch_size: 8
+  lr: 1.0e-3
+  lr_schedule: step
+  step_epochs: [2]
+  early_stop_patience: 4
+  cpu_bf16: auto
+eval: {K: 64, score_threshold: 0.05, one_class_per_peak: true}
+log: {tensorboard: true, images: 2}

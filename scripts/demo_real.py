@@ -1,0 +1,189 @@
+"""Synthetic-to-real on scene A's real camera, end to end on a CPU. Output: runs/demo-real/.
+
+1. The plate of scene A's view from the real stills (``centerloc3d brno plate``), when not built yet.
+2. The scene: scenes/A_real.yaml (official calibration, the plate, lanes fitted to the real markings,
+   detailed vehicles, overcast light, contact shadows) rendered at half size (``camera.render_scale 0.5``).
+3. Synthetic frames: a training set (train / val splits) and a held-out synthetic test set (other seed).
+4. Round 0: configs/demo_real.yaml trained on the synthetic frames.
+5. Pseudo-labels on the UNLABELLED real frames (``centerloc3d pseudo-label``: confident detections that pass
+   the geometric checks), then round 1: fine-tuning on synthetic + pseudo-labelled real frames.
+6. Predictions on every real frame of the camera in ../shared/reference (annotated images and BEV), the
+   metrics on the labelled real frame (one labelled car: recall and localisation only) beside the same
+   metrics on the held-out synthetic frames, for round 0 and round 1.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from demo import ROOT, headline, sh  # noqa: E402  (scripts/ is not a package)
+
+OUT = ROOT / "runs" / "demo-real"
+CONFIG = ROOT / "configs" / "demo_real.yaml"
+SCENE = ROOT / "scenes" / "A_real.yaml"
+REAL = ROOT.parent / "shared" / "reference"
+TRAIN_SEED, TEST_SEED = 0, 1000
+TRAIN_FRAMES, TEST_FRAMES = 1000, 60
+RENDER_SCALE = 0.5
+PREDICT_THRESHOLD = 0.3  # score threshold of the predictions drawn on the real frames and of the pseudo-labels
+PSEUDO_WEIGHT = 0.25  # share of the round-1 training draws that are pseudo-labelled real frames
+
+
+def unlabelled_real_frames() -> list[Path]:
+    """Real frames of scene A's camera WITHOUT labels (pseudo-labels come from these only)."""
+    folder = REAL / "real_frames_sceneA"
+    return sorted(folder.glob("session0_center_*.jpg")) + sorted(folder.glob("*_screen.png"))
+
+
+def labelled_real_root() -> Path | None:
+    """The SVLD-3D root holding the labelled real frame (evaluation only, never trained on)."""
+    root = REAL / "svld3d"
+    return root if (root / "Annotations").is_dir() else None
+
+
+def derived_scene() -> Path:
+    """scenes/A_real.yaml rendered at RENDER_SCALE, written to OUT/scenes/ with its paths made relative to it."""
+    import yaml
+
+    from centerloc3d.config_schema import load_yaml
+
+    data = load_yaml(SCENE)
+    dst = OUT / "scenes" / SCENE.name
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    rel = lambda p: os.path.relpath((SCENE.parent / p).resolve(), dst.parent)  # noqa: E731
+    data["camera"]["calib_file"] = rel(data["camera"]["calib_file"])
+    data["camera"]["render_scale"] = RENDER_SCALE
+    for key in ("plate", "road_mask"):
+        if data.get("background", {}).get(key):
+            data["background"][key] = rel(data["background"][key])
+    data["background"].pop("plate_command", None)
+    text = f"# {SCENE.relative_to(ROOT)} rendered at {RENDER_SCALE} x its size (scripts/demo_real.py)\n"
+    text += yaml.safe_dump(data, sort_keys=False)
+    if not dst.exists() or dst.read_text() != text:
+        dst.write_text(text)
+    return dst
+
+
+def build_plate(bindir: Path) -> None:
+    from centerloc3d.config_schema import load_yaml
+
+    data = load_yaml(SCENE)
+    plate = (SCENE.parent / data["background"]["plate"]).resolve()
+    if plate.is_file():
+        print(f"   plate: {plate} (already built)")
+        return
+    command = data["background"]["plate_command"].split()
+    sh(bindir / command[0], *command[1:])
+
+
+def train_config(round_name: str, pseudo: Path | None) -> Path:
+    """configs/demo_real.yaml for one round (round 1: the pseudo-labelled real frames mixed in by weight)."""
+    import yaml
+
+    from centerloc3d.config_schema import load_yaml
+
+    data = load_yaml(CONFIG)
+    if pseudo is not None:
+        synthetic = data["data"]["train"][0]
+        data["data"]["train"] = [{**synthetic, "weight": 1.0 - PSEUDO_WEIGHT},
+                                 {"root": str(pseudo), "split": "all", "weight": PSEUDO_WEIGHT}]
+        data["schedule"].update({"epochs": 1, "lr": 2.0e-4, "step_epochs": []})
+    path = OUT / f"demo_real_{round_name}.yaml"
+    path.write_text(f"# {CONFIG.relative_to(ROOT)}, {round_name}\n" + yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def real_predictions(bindir: Path, checkpoint: Path, out: Path) -> None:
+    calib = next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))))
+    folder = OUT / "real_input"
+    folder.mkdir(exist_ok=True)
+    frames = sorted((REAL / "svld3d" / "JPEGImages").glob("*.jpg")) + unlabelled_real_frames()
+    for f in frames:
+        (folder / f.name).write_bytes(f.read_bytes())
+    sh(bindir / "centerloc3d", "predict", "--checkpoint", checkpoint, "--calib", calib, folder, "--out", out,
+       "--score-threshold", PREDICT_THRESHOLD, "--quiet")
+
+
+def real_report(title: str, metrics_file: Path) -> dict:
+    m = json.loads(metrics_file.read_text())["overall"]["all"]
+    print(f"\n== {title}")
+    print(f"   labelled cars {m.get('n_gt', '?')}; recall at 3D IoU 0.5: {m.get('recall3d@0.5', float('nan')):.3f}; "
+          f"AP3D@0.5 {m['AP3D@0.5']['11point']:.3f}, AP2D@0.5 {m['AP2D@0.5']['11point']:.3f}; "
+          f"P_loc {m['P_loc']:.4f} (E_loc {m['E_loc']:.3f} m)")
+    return m
+
+
+def main(argv=None) -> int:
+    global OUT
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(OUT), help="output folder (default: runs/demo-real); its data is reused")
+    ap.add_argument("--train-frames", type=int, default=TRAIN_FRAMES)
+    ap.add_argument("--no-pseudo", action="store_true", help="round 0 only (no pseudo-label round)")
+    args = ap.parse_args(argv)
+    OUT = Path(args.out).resolve()
+    OUT.mkdir(parents=True, exist_ok=True)
+    if not REAL.is_dir() or labelled_real_root() is None:
+        print(f"demo-real needs the real reference frames under {REAL}", file=sys.stderr)
+        return 2
+    bindir = Path(sys.executable).parent
+    t0 = time.time()
+    print("== 1. plate of scene A's real view", flush=True)
+    build_plate(bindir)
+    print(f"== 2. scene A_real at {RENDER_SCALE} x 1920x1080", flush=True)
+    scene = derived_scene()
+    print(f"== 3. synthetic frames: {args.train_frames} training + {TEST_FRAMES} held-out test frames", flush=True)
+    sh(bindir / "simgen", "generate", "--scene", scene, "--num", args.train_frames, "--out", OUT / "data",
+       "--seed", TRAIN_SEED, "--workers", 2, "--quiet")
+    sh(bindir / "simgen", "generate", "--scene", scene, "--num", TEST_FRAMES, "--out", OUT / "test",
+       "--seed", TEST_SEED, "--workers", 2, "--quiet")
+    sh(bindir / "simgen", "check", OUT / "data")
+    sh(bindir / "simgen", "check", OUT / "test")
+    t_gen = time.time()
+    print("== 4. round 0: training on the synthetic frames", flush=True)
+    round0 = OUT / "train_synthetic"
+    resume = ["--resume"] if (round0 / "last.pt").exists() else []
+    sh(bindir / "centerloc3d", "train", "--config", train_config("round0", None), "--out", round0, *resume)
+    best = round0 / "best.pt"
+    t_train = time.time()
+    if not args.no_pseudo:
+        print("== 5. pseudo-labels on the unlabelled real frames, then round 1 (synthetic + pseudo-labelled real)",
+              flush=True)
+        calib = next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))))
+        pseudo_in = OUT / "pseudo_input"
+        pseudo_in.mkdir(exist_ok=True)
+        for f in unlabelled_real_frames():
+            (pseudo_in / f.name).write_bytes(f.read_bytes())
+        sh(bindir / "centerloc3d", "pseudo-label", "--checkpoint", best, "--calib", calib, pseudo_in,
+           "--out", OUT / "pseudo", "--score-threshold", PREDICT_THRESHOLD, "--scene", scene)
+        round1 = OUT / "train"
+        resume = ["--resume"] if (round1 / "last.pt").exists() else []
+        sh(bindir / "centerloc3d", "train", "--config", train_config("round1", OUT / "pseudo"), "--out", round1,
+           "--init-from", best, *resume)
+        rounds = {"round 0 (synthetic only)": best, "round 1 (+ pseudo-labels)": round1 / "best.pt"}
+    else:
+        rounds = {"round 0 (synthetic only)": best}
+    print("== 6. predictions on the real frames; metrics on the labelled real frame and the synthetic test set",
+          flush=True)
+    results = {}
+    for i, (name, ckpt) in enumerate(rounds.items()):
+        tag = f"round{i}"
+        real_predictions(bindir, ckpt, OUT / f"predict_real_{tag}")
+        sh(bindir / "centerloc3d", "eval", "--checkpoint", ckpt, "--data", OUT / "test", "--split", "all",
+           "--out", OUT / f"eval_synthetic_{tag}", "--quiet")
+        sh(bindir / "centerloc3d", "eval", "--checkpoint", ckpt, "--data", labelled_real_root(), "--split", "all",
+           "--region", "120", "25", "--score-threshold", PREDICT_THRESHOLD, "--out", OUT / f"eval_real_{tag}", "--quiet")
+        results[name] = (headline(f"{name}: held-out synthetic frames of A_real", OUT / f"eval_synthetic_{tag}" / "metrics.json"),
+                         real_report(f"{name}: the labelled REAL frame (1 labelled car; unlabelled vehicles not scored)",
+                                     OUT / f"eval_real_{tag}" / "metrics.json"))
+    print(f"\n   time: plate + generation {t_gen - t0:.0f} s, round 0 {t_train - t_gen:.0f} s, "
+          f"total {time.time() - t0:.0f} s; everything under {OUT}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

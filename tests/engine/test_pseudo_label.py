@@ -1,0 +1,101 @@
+"""Pseudo-labels (centerloc3d.engine.pseudo_label, ``centerloc3d pseudo-label``): the checks, and the command on real files."""
+import json
+
+import numpy as np
+import pytest
+
+from centerloc3d.decode import Detections
+from centerloc3d.engine.pseudo_label import CHECKS, PseudoLabelChecks
+from centerloc3d.geometry import CameraModel, box_vertices, perspective_from_center
+
+CAM = CameraModel(focal=1000.0, tilt=0.2, pan=0.1, height=9.0, image_size=(960, 540))
+
+
+def _detections(rows):
+    """Detections from ``(class, score, centre (3,), dims (3,), vertex shift px)``: vertices projected from the box."""
+    cls = np.array([r[0] for r in rows])
+    score = np.array([r[1] for r in rows], dtype=float)
+    center = np.array([r[2] for r in rows], dtype=float)
+    dims = np.array([r[3] for r in rows], dtype=float)
+    vertices = box_vertices(center, dims, 0.0, perspective_from_center(center))
+    vertex2d = CAM.project(vertices.reshape(-1, 3)).reshape(-1, 8, 2) + np.array([r[4] for r in rows])[:, None, None]
+    box3d = np.concatenate([center, dims, np.zeros((len(rows), 1))], 1)
+    return Detections(cls=cls, score=score, centroid2d=vertex2d.mean(1), vertex2d=vertex2d, dims=dims,
+                      center3d=center, box3d=box3d)
+
+
+CAR = (4.4, 1.8, 1.45)
+
+
+def test_each_check_removes_what_it_is_for():
+    det = _detections([
+        (0, 0.90, (5.0, 40.0, 0.725), CAR, 0.0),          # a good car
+        (0, 0.80, (5.3, 40.5, 0.725), CAR, 0.0),          # the same car again, lower score: overlap (IoU ~0.7)
+        (0, 0.85, (9.0, 30.0, 0.725), (9.0, 1.8, 1.45), 0.0),  # a 9 m car: size
+        (1, 0.70, (9.0, 60.0, 1.2), (8.0, 2.3, 2.4), 25.0),     # a truck whose vertices miss its 3D box: camera
+        (0, 0.75, (40.0, 50.0, 0.725), CAR, 0.0),         # 40 m across: off the road
+        (0, 0.20, (2.0, 55.0, 0.725), CAR, 0.0),          # not confident
+        (2, 0.60, (12.0, 70.0, 1.45), (12.0, 2.6, 2.9), 0.0),  # a good bus
+    ])
+    checks = PseudoLabelChecks(score_threshold=0.5, road_x=(0.0, 20.0), road_y=(20.0, 120.0))
+    assert checks.failures(det, CAM.P) == [None, "overlap", "size", "camera", "road", "score", None]
+    kept = checks(det, CAM, type("F", (), {"image": np.zeros((540, 960, 3), np.uint8), "name": "f"}))
+    assert kept.names == ["Car", "Bus"] and np.allclose(kept.score, [0.90, 0.60])
+    assert checks.kept == 2 and checks.removed == dict(zip(CHECKS, [1, 1, 1, 1, 1]))
+
+
+def test_a_shift_of_a_fifth_of_the_box_fails_the_camera_check_and_a_twentieth_passes():
+    base = _detections([(0, 0.9, (5.0, 40.0, 0.725), CAR, 0.0)])
+    diag = np.linalg.norm(base.vertex2d[0].max(0) - base.vertex2d[0].min(0))
+    for shift, verdict in ((0.05 * diag / np.sqrt(2), None), (0.2 * diag / np.sqrt(2), "camera")):
+        det = _detections([(0, 0.9, (5.0, 40.0, 0.725), CAR, shift)])  # (shift, shift) px: |d| = shift sqrt(2)
+        assert PseudoLabelChecks().failures(det, CAM.P) == [verdict]
+
+
+def test_road_mask_keeps_base_points_on_white_pixels_only():
+    det = _detections([(0, 0.9, (5.0, 40.0, 0.725), CAR, 0.0), (0, 0.9, (-6.0, 45.0, 0.725), CAR, 0.0)])
+    u = CAM.project([[5.0, 40.0, 0.0], [-6.0, 45.0, 0.0]])[:, 0]
+    mask = np.zeros((540, 960), dtype=bool)
+    cut = int(round(u.mean()))
+    mask[:, cut:] = True  # road to the right of the midpoint between the two base points
+    verdict = PseudoLabelChecks(road_mask=mask).failures(det, CAM.P)
+    assert verdict == [None if u[0] > cut else "road", None if u[1] > cut else "road"] and verdict.count(None) == 1
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(ValueError, match="score_threshold"):
+        PseudoLabelChecks(score_threshold=1.5)
+    with pytest.raises(ValueError, match="max_reprojection"):
+        PseudoLabelChecks(max_reprojection=-1)
+
+
+def test_the_command_writes_a_training_root_of_checked_labels(one_step_checkpoint, tmp_path):
+    from centerloc3d.cli import main
+    from centerloc3d.data.dataset import Source, SVLD3DDataset
+    from centerloc3d.io.svld3d import read_annotation, read_calibration
+
+    scene, root, ckpt = one_step_checkpoint("pseudo")
+    out, plain = tmp_path / "pseudo", tmp_path / "plain"
+    # a one-step network: near-random detections, most of which the checks must drop
+    assert main(["predict", "--checkpoint", str(ckpt), "--scene", str(scene), str(root / "JPEGImages"), "--out",
+                 str(plain), "--score-threshold", "0.0", "--quiet"]) == 0
+    decoded = sum(1 for _ in open(plain / "detections.jsonl"))
+    # sizes and vertices unchecked here (an untrained network's are arbitrary; the checks are tested above): what is
+    # left is the overlap check (an untrained network's boxes rarely overlap), and the plumbing to a training root
+    assert main(["pseudo-label", "--checkpoint", str(ckpt), "--scene-camera", str(scene), str(root / "JPEGImages"),
+                 "--out", str(out), "--score-threshold", "0.0", "--max-reprojection", "1e6", "--size-tolerance", "1e6",
+                 "--quiet"]) == 0
+    report = json.loads((out / "pseudo_labels.json").read_text())
+    assert report["frames"] == 4 and report["kept"] + sum(report["removed"].values()) == decoded > 0
+    assert report["kept"] > 0 and report["removed"]["size"] == report["removed"]["camera"] == 0
+    for xml in sorted((out / "Annotations").glob("*.xml")):  # every label is one of the frame's detections, in order
+        kept = [(o.type, o.extra["score"]) for o in read_annotation(xml).objects]
+        decoded_here = [(o.type, o.extra["score"]) for o in read_annotation(plain / "Annotations" / xml.name).objects]
+        assert kept == [d for d in decoded_here if d in kept]
+    assert sum(len(read_annotation(f).objects) for f in (out / "Annotations").glob("*.xml")) == report["kept"]
+    camera = read_calibration(next((out / "Calib").glob("*.xml")), (480, 270))
+    assert np.allclose(camera.P / camera.P[2, 3], read_calibration(root / "Calib" / "pseudo.xml", (480, 270)).P / camera.P[2, 3])
+    labelled = {f.stem for f in (out / "Annotations").glob("*.xml") if read_annotation(f).objects}
+    assert report["labelled_frames"] == len(labelled) > 0, report
+    ds = SVLD3DDataset([Source(root=str(out), split="all")], input_size=(128, 96), resize="resize")
+    assert len(ds) == len(labelled)  # the trainer reads it like any other source: the frames with a label
