@@ -46,6 +46,9 @@ def add_parser(sub) -> None:
                         "matrix), write the nearest paper-form camera and report its reprojection error")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=run_export)
+    from .data_convert import add_convert_parser
+
+    add_convert_parser(ds)
 
 
 def _spread(values) -> dict:

@@ -10,6 +10,13 @@ def add_parser(sub) -> None:
     cam = p.add_mutually_exclusive_group(required=True)
     cam.add_argument("--calib", help="camera: official calibration XML or BrnoCompSpeed system JSON")
     cam.add_argument("--scene", help="camera: the camera of a scene YAML (the frames must have its image size)")
+    cam.add_argument("--kitti-calib", metavar="CALIB.txt",
+                     help="camera: a KITTI / Rope3D calib file (its P2) over the ground plane of --denorm or --camera-height")
+    ground = p.add_mutually_exclusive_group()
+    ground.add_argument("--denorm", metavar="DENORM.txt", help="with --kitti-calib: Rope3D ground plane file (a b c d, "
+                                                               "a x + b y + c z + d = 0 in camera coordinates)")
+    ground.add_argument("--camera-height", type=float, metavar="H", help="with --kitti-calib: the road is the level "
+                                                                         "plane y = H (m) in camera coordinates (KITTI: 1.65)")
     p.add_argument("--out", required=True, help="output folder (an SVLD-3D root LabelImg-3D opens)")
     p.add_argument("--score-threshold", type=float, default=None, help="drop detections below this score "
                                                                        "(default: the checkpoint's eval setting)")
@@ -35,7 +42,11 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     from ..engine.predict import predict
 
-    result = predict(args.checkpoint, args.input, args.out, calib=args.calib, scene=args.scene, batch=args.batch,
+    ground = args.denorm if args.denorm is not None else args.camera_height
+    if (args.kitti_calib is not None) != (ground is not None):
+        raise ValueError("--kitti-calib needs --denorm or --camera-height, and they go only with --kitti-calib")
+    result = predict(args.checkpoint, args.input, args.out, calib=args.calib or args.kitti_calib, scene=args.scene,
+                     ground=ground, batch=args.batch,
                      stride=args.stride, max_frames=args.max_frames, video_out=not args.no_video,
                      progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device,
                      brno_json=args.brno_json, runtime=args.runtime, onnx=args.onnx)
