@@ -2,15 +2,16 @@
 #   make setup   .venv with every dependency (idempotent, quick when nothing changed)
 #   make test    setup + the test suite
 #   make demo    setup + the main job (DEMO_ARGS="--cpu-bf16 false": float32 on any CPU; --help for more)
+#   make demo-real  setup + synthetic-to-real on scene A's real camera (needs ../shared/reference)
 SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip --disable-pip-version-check -q
 STAMP := $(VENV)/.installed
-APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 libosmesa6
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 libosmesa6 chromium
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup system-deps test demo bench-simgen bench-model bench-train bench-calib-sweep clean
+.PHONY: setup system-deps test demo demo-real bench-simgen bench-model bench-train bench-calib-sweep bench-calib clean
 
 setup: system-deps $(STAMP)
 
@@ -39,6 +40,9 @@ test: setup
 demo: setup
 	$(PY) scripts/demo.py $(DEMO_ARGS)
 
+demo-real: setup
+	$(PY) scripts/demo_real.py $(DEMO_ARGS)
+
 bench-simgen: setup
 	$(PY) scripts/bench_simgen.py
 
@@ -51,5 +55,8 @@ bench-train: setup
 bench-calib-sweep: setup
 	$(PY) scripts/calib_perturbation_sweep.py
 
+bench-calib: setup
+	$(PY) scripts/bench_calib.py
+
 clean:
-	rm -rf $(VENV) runs/demo .pytest_cache
+	rm -rf $(VENV) runs/demo runs/demo-real .pytest_cache

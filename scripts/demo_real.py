@@ -20,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from demo import ROOT, headline, sh  # noqa: E402  (scripts/ is not a package)
 
@@ -35,9 +37,18 @@ PSEUDO_WEIGHT = 0.25  # share of the round-1 training draws that are pseudo-labe
 
 
 def unlabelled_real_frames() -> list[Path]:
-    """Real frames of scene A's camera WITHOUT labels (pseudo-labels come from these only)."""
+    """Real frames of scene A's camera WITHOUT labels (pseudo-labels come from these only).
+
+    BrnoCompSpeed's screen.png of the camera is left out: it was taken within a second of the labelled frame
+    (the same red car, 1-2 m from the labelled one), so its pseudo-labels would leak the evaluation frame.
+    """
+    return sorted((REAL / "real_frames_sceneA").glob("session0_center_*.jpg"))
+
+
+def real_frames() -> list[Path]:
+    """Every real frame of the camera the predictions are drawn on (the labelled one, the unlabelled ones, the screen)."""
     folder = REAL / "real_frames_sceneA"
-    return sorted(folder.glob("session0_center_*.jpg")) + sorted(folder.glob("*_screen.png"))
+    return sorted((REAL / "svld3d" / "JPEGImages").glob("*.jpg")) + unlabelled_real_frames() + sorted(folder.glob("*_screen.png"))
 
 
 def labelled_real_root() -> Path | None:
@@ -46,20 +57,23 @@ def labelled_real_root() -> Path | None:
     return root if (root / "Annotations").is_dir() else None
 
 
-def derived_scene() -> Path:
-    """scenes/A_real.yaml rendered at RENDER_SCALE, written to OUT/scenes/ with its paths made relative to it."""
+def derived_scene(override: dict | None = None) -> Path:
+    """scenes/A_real.yaml rendered at RENDER_SCALE (``override``: sections merged in), written to OUT/scenes/ with
+    its paths made relative to it."""
     import yaml
 
     from centerloc3d.config_schema import load_yaml
+    from centerloc3d.engine.config import merge_config
 
-    data = load_yaml(SCENE)
+    data = merge_config(load_yaml(SCENE), override or {})
     dst = OUT / "scenes" / SCENE.name
     dst.parent.mkdir(parents=True, exist_ok=True)
     rel = lambda p: os.path.relpath((SCENE.parent / p).resolve(), dst.parent)  # noqa: E731
     data["camera"]["calib_file"] = rel(data["camera"]["calib_file"])
     data["camera"]["render_scale"] = RENDER_SCALE
+    data.setdefault("background", {})
     for key in ("plate", "road_mask"):
-        if data.get("background", {}).get(key):
+        if data["background"].get(key):
             data["background"][key] = rel(data["background"][key])
     data["background"].pop("plate_command", None)
     text = f"# {SCENE.relative_to(ROOT)} rendered at {RENDER_SCALE} x its size (scripts/demo_real.py)\n"
@@ -81,18 +95,24 @@ def build_plate(bindir: Path) -> None:
     sh(bindir / command[0], *command[1:])
 
 
-def train_config(round_name: str, pseudo: Path | None) -> Path:
-    """configs/demo_real.yaml for one round (round 1: the pseudo-labelled real frames mixed in by weight)."""
+def train_config(round_name: str, pseudo: Path | None, cpu_bf16: str | None = None) -> Path:
+    """configs/demo_real.yaml for one round (round 1: the pseudo-labelled real frames mixed in by weight), data
+    under OUT, ``schedule.cpu_bf16`` replaced when given."""
     import yaml
 
     from centerloc3d.config_schema import load_yaml
 
     data = load_yaml(CONFIG)
+    data["data"]["train"][0]["root"] = str(OUT / "data")
+    data["data"]["val"][0]["root"] = str(OUT / "data")
+    if cpu_bf16 is not None:
+        data["schedule"]["cpu_bf16"] = {"true": True, "false": False}.get(cpu_bf16, cpu_bf16)
     if pseudo is not None:
         synthetic = data["data"]["train"][0]
         data["data"]["train"] = [{**synthetic, "weight": 1.0 - PSEUDO_WEIGHT},
                                  {"root": str(pseudo), "split": "all", "weight": PSEUDO_WEIGHT}]
-        data["schedule"].update({"epochs": 1, "lr": 2.0e-4, "step_epochs": []})
+        data["schedule"].update({"epochs": 1, "lr": 2.0e-4, "lr_schedule": "plateau"})
+        data["schedule"].pop("step_epochs", None)
     path = OUT / f"demo_real_{round_name}.yaml"
     path.write_text(f"# {CONFIG.relative_to(ROOT)}, {round_name}\n" + yaml.safe_dump(data, sort_keys=False))
     return path
@@ -102,20 +122,83 @@ def real_predictions(bindir: Path, checkpoint: Path, out: Path) -> None:
     calib = next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))))
     folder = OUT / "real_input"
     folder.mkdir(exist_ok=True)
-    frames = sorted((REAL / "svld3d" / "JPEGImages").glob("*.jpg")) + unlabelled_real_frames()
-    for f in frames:
+    for f in real_frames():
         (folder / f.name).write_bytes(f.read_bytes())
     sh(bindir / "centerloc3d", "predict", "--checkpoint", checkpoint, "--calib", calib, folder, "--out", out,
        "--score-threshold", PREDICT_THRESHOLD, "--quiet")
 
 
-def real_report(title: str, metrics_file: Path) -> dict:
-    m = json.loads(metrics_file.read_text())["overall"]["all"]
+BOXES_2D = ROOT / "scenes" / "A_real_frames_2d.yaml"
+
+
+def _iou(a, b) -> float:
+    w = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    h = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = w * h
+    return inter / max((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter, 1e-9)
+
+
+def real_2d_report(predictions: Path, iou: float = 0.5) -> dict:
+    """Vehicles found and detections on nothing in the real frames with hand-drawn 2D boxes (BOXES_2D).
+
+    A detection (the rectangle enclosing its projected 3D box) finds a vehicle at 2D IoU >= ``iou`` (each
+    vehicle once, detections by decreasing score); one overlapping an ``ignore`` box by IoU >= 0.3, or a
+    vehicle already found, is not counted; any other is a false positive.
+    """
+    import yaml
+
+    from centerloc3d.io.svld3d import read_annotation
+
+    hand = yaml.safe_load(BOXES_2D.read_text())
+    out = {"frames": {}, "vehicles": 0, "found": 0, "false_positives": 0}
+    for frame, boxes in hand.items():
+        xml = predictions / "Annotations" / f"{frame}.xml"
+        if not xml.is_file():
+            continue
+        dets = sorted(read_annotation(xml).objects, key=lambda o: -float(o.extra.get("score", 0)))
+        rects = [(o.vertex2d[:, 0].min(), o.vertex2d[:, 1].min(), o.vertex2d[:, 0].max(), o.vertex2d[:, 1].max())
+                 for o in dets]
+        vehicles, ignore = [v[:4] for v in boxes["vehicles"]], boxes.get("ignore", [])
+        found, fp = set(), 0
+        for r in rects:
+            best = max(range(len(vehicles)), key=lambda k: _iou(r, vehicles[k]) if k not in found else -1, default=None)
+            if best is not None and best not in found and _iou(r, vehicles[best]) >= iou:
+                found.add(best)
+            elif not any(_iou(r, g) >= 0.3 for g in ignore) and not any(_iou(r, vehicles[k]) >= iou for k in found):
+                fp += 1
+        out["frames"][frame] = {"vehicles": len(vehicles), "found": len(found), "false_positives": fp}
+        out["vehicles"] += len(vehicles)
+        out["found"] += len(found)
+        out["false_positives"] += fp
+    return out
+
+
+def real_report(title: str, metrics_file: Path, predictions: Path) -> dict:
+    """AP on the labelled real frame (metrics_file) and, for each labelled vehicle, the nearest detection of
+    ``predictions``: its ground distance (m) and the paper's localisation precision 1 - distance / range."""
+    from centerloc3d.io.svld3d import read_annotation
+
+    m = json.loads(metrics_file.read_text())["overall"]
+    a = m["all"]
+    root = labelled_real_root()
+    nearest = []
+    for xml in sorted((root / "Annotations").glob("*.xml")):
+        dets = read_annotation(predictions / "Annotations" / xml.name).objects
+        centres = np.array([o.vertex3d.mean(0)[:2] for o in dets]).reshape(-1, 2)
+        for o in read_annotation(xml).objects:
+            c = o.vertex3d.mean(0)[:2]
+            d = float(np.min(np.linalg.norm(centres - c, axis=1))) if len(centres) else float("inf")
+            rng = float(np.linalg.norm(c))
+            nearest.append({"frame": xml.stem, "range_m": rng, "nearest_detection_m": d, "P_loc": max(0.0, 1 - d / rng)})
     print(f"\n== {title}")
-    print(f"   labelled cars {m.get('n_gt', '?')}; recall at 3D IoU 0.5: {m.get('recall3d@0.5', float('nan')):.3f}; "
-          f"AP3D@0.5 {m['AP3D@0.5']['11point']:.3f}, AP2D@0.5 {m['AP2D@0.5']['11point']:.3f}; "
-          f"P_loc {m['P_loc']:.4f} (E_loc {m['E_loc']:.3f} m)")
-    return m
+    print(f"   {m['n_gt']} labelled vehicle(s), {m['n_det']} detections at score >= {PREDICT_THRESHOLD}: "
+          f"AP2D@0.5 {a['AP2D@0.5']['11point']:.3f}, AP3D@0.5 {a['AP3D@0.5']['11point']:.3f}, "
+          f"matched at 3D IoU 0.5: {a['n_matched']}")
+    for n in nearest:
+        print(f"   labelled vehicle at {n['range_m']:.1f} m: the nearest detection is {n['nearest_detection_m']:.2f} m "
+              f"from it (1 - error / range = {n['P_loc']:.3f})")
+    return {"n_gt": m["n_gt"], "n_det": m["n_det"], "AP2D@0.5": a["AP2D@0.5"]["11point"],
+            "AP3D@0.5": a["AP3D@0.5"]["11point"], "matched_3d": a["n_matched"], "nearest": nearest}
 
 
 def main(argv=None) -> int:
@@ -124,6 +207,10 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(OUT), help="output folder (default: runs/demo-real); its data is reused")
     ap.add_argument("--train-frames", type=int, default=TRAIN_FRAMES)
     ap.add_argument("--no-pseudo", action="store_true", help="round 0 only (no pseudo-label round)")
+    ap.add_argument("--cpu-bf16", choices=("auto", "true", "false"), default=None,
+                    help="replace the config's schedule.cpu_bf16 (false: float32 on any CPU)")
+    ap.add_argument("--scene-override", type=json.loads, default=None, metavar="JSON",
+                    help='sections merged into scenes/A_real.yaml, e.g. \'{"traffic": {"style": "shaped"}}\' (ablations)')
     args = ap.parse_args(argv)
     OUT = Path(args.out).resolve()
     OUT.mkdir(parents=True, exist_ok=True)
@@ -135,7 +222,7 @@ def main(argv=None) -> int:
     print("== 1. plate of scene A's real view", flush=True)
     build_plate(bindir)
     print(f"== 2. scene A_real at {RENDER_SCALE} x 1920x1080", flush=True)
-    scene = derived_scene()
+    scene = derived_scene(args.scene_override)
     print(f"== 3. synthetic frames: {args.train_frames} training + {TEST_FRAMES} held-out test frames", flush=True)
     sh(bindir / "simgen", "generate", "--scene", scene, "--num", args.train_frames, "--out", OUT / "data",
        "--seed", TRAIN_SEED, "--workers", 2, "--quiet")
@@ -147,7 +234,7 @@ def main(argv=None) -> int:
     print("== 4. round 0: training on the synthetic frames", flush=True)
     round0 = OUT / "train_synthetic"
     resume = ["--resume"] if (round0 / "last.pt").exists() else []
-    sh(bindir / "centerloc3d", "train", "--config", train_config("round0", None), "--out", round0, *resume)
+    sh(bindir / "centerloc3d", "train", "--config", train_config("round0", None, args.cpu_bf16), "--out", round0, *resume)
     best = round0 / "best.pt"
     t_train = time.time()
     if not args.no_pseudo:
@@ -162,7 +249,7 @@ def main(argv=None) -> int:
            "--out", OUT / "pseudo", "--score-threshold", PREDICT_THRESHOLD, "--scene", scene)
         round1 = OUT / "train"
         resume = ["--resume"] if (round1 / "last.pt").exists() else []
-        sh(bindir / "centerloc3d", "train", "--config", train_config("round1", OUT / "pseudo"), "--out", round1,
+        sh(bindir / "centerloc3d", "train", "--config", train_config("round1", OUT / "pseudo", args.cpu_bf16), "--out", round1,
            "--init-from", best, *resume)
         rounds = {"round 0 (synthetic only)": best, "round 1 (+ pseudo-labels)": round1 / "best.pt"}
     else:
@@ -177,11 +264,20 @@ def main(argv=None) -> int:
            "--out", OUT / f"eval_synthetic_{tag}", "--quiet")
         sh(bindir / "centerloc3d", "eval", "--checkpoint", ckpt, "--data", labelled_real_root(), "--split", "all",
            "--region", "120", "25", "--score-threshold", PREDICT_THRESHOLD, "--out", OUT / f"eval_real_{tag}", "--quiet")
-        results[name] = (headline(f"{name}: held-out synthetic frames of A_real", OUT / f"eval_synthetic_{tag}" / "metrics.json"),
-                         real_report(f"{name}: the labelled REAL frame (1 labelled car; unlabelled vehicles not scored)",
-                                     OUT / f"eval_real_{tag}" / "metrics.json"))
+        synthetic = headline(f"{name}: held-out synthetic frames of A_real", OUT / f"eval_synthetic_{tag}" / "metrics.json")
+        real = real_report(f"{name}: the labelled REAL frame (1 labelled car; unlabelled vehicles not scored)",
+                           OUT / f"eval_real_{tag}" / "metrics.json", OUT / f"predict_real_{tag}")
+        boxes = real_2d_report(OUT / f"predict_real_{tag}")
+        print(f"   real frames with our hand-drawn 2D boxes ({BOXES_2D.name}): {boxes['found']} of {boxes['vehicles']} "
+              f"vehicles found at 2D IoU >= 0.5, {boxes['false_positives']} detections on nothing (score >= "
+              f"{PREDICT_THRESHOLD}); per frame: " + ", ".join(f"{k[-6:]} {v['found']}/{v['vehicles']} ({v['false_positives']} FP)"
+                                                        for k, v in boxes["frames"].items()))
+        results[tag] = {"name": name, "synthetic": synthetic, "real_labelled": real, "real_2d": boxes}
+    elapsed = time.time() - t0
     print(f"\n   time: plate + generation {t_gen - t0:.0f} s, round 0 {t_train - t_gen:.0f} s, "
-          f"total {time.time() - t0:.0f} s; everything under {OUT}")
+          f"total {elapsed:.0f} s; everything under {OUT}")
+    (OUT / "summary.json").write_text(json.dumps({"seconds": {"generation": t_gen - t0, "round0": t_train - t_gen,
+                                                              "total": elapsed}, "rounds": results}, indent=1, default=float))
     return 0
 
 
