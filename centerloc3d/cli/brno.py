@@ -1,19 +1,14 @@
 """``centerloc3d brno``: BrnoCompSpeed sessions -> calibrations, error tables, SVLD-3D frames, background plates."""
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 
 import numpy as np
 
-from ..calibration.marks import mark_errors
-from ..calibration.session import calibrate_from_marks, lines_intersection, split_marks, start_from_vp1
-from ..io.brnocompspeed import distance_errors, distance_marks, format_error_table, load_gt_data, load_system_result
+from ..io.brnocompspeed import distance_errors, format_error_table, load_gt_data, load_system_result
 from ..io.calib_files import read_camera_file
-from ..io.files import write_bytes_atomic, write_text_atomic
+from ..io.files import write_bytes_atomic
 from ..io.svld3d import DatasetLayout, write_calibration
-from .calib import describe
 
 SEEK_STRIDE = 25  # plate: above this frame step, seek rather than grab every frame
 
@@ -38,7 +33,12 @@ def add_parser(sub) -> None:
     c.add_argument("--seed", type=int, default=0, help="seed of the fit / held-out split")
     c.add_argument("--no-lane-vp", action="store_true",
                    help="do not turn the start to the vanishing point of the session's lane dividing lines")
-    c.add_argument("--fit-roll", action="store_true", help="also fit the roll")
+    c.add_argument("--fit-roll", action="store_true", help="also fit the roll (joint: the default when measurement lines are used)")
+    c.add_argument("--method", choices=("joint", "legacy"), default="joint",
+                   help="joint (default): robust soft_l1 fit to the fit distances, lane dividing lines and measurement "
+                        "lines, principal point fixed; legacy: refine_with_marks from the lane-line vanishing point")
+    c.add_argument("--no-measurement-lines", action="store_true",
+                   help="joint: do not use the session's measurement lines (road-perpendicular, through vp2)")
     c.add_argument("--report", help="also write the figures as JSON here")
     c.add_argument("--out", required=True, help="calibration XML to write (official format; calib_matrix when rolled)")
     c.set_defaults(func=run_calibrate)
@@ -83,86 +83,10 @@ def add_parser(sub) -> None:
 
 
 # --------------------------------------------------------------------------- calibrate
-def _pct(x: float) -> str:
-    return f"{100 * x:7.2f}" if math.isfinite(x) else "    inf"
-
-
-def _stats(errors) -> dict:
-    e = np.abs(np.asarray(errors, dtype=np.float64))
-    e = np.where(np.isfinite(e), e, np.inf)
-    if e.size == 0:
-        return {"n": 0, "mean": math.nan, "median": math.nan, "p95": math.nan, "max": math.nan}
-    return {"n": int(e.size), "mean": float(np.mean(e)), "median": float(np.median(e)),
-            "p95": float(np.percentile(e, 95.0)), "max": float(np.max(e))}
-
-
 def run_calibrate(args) -> int:
-    gt = load_gt_data(args.gt)
-    marks = distance_marks(gt)
-    to_vp1 = [m["toVP1"] for m in gt["distanceMeasurement"]]
-    size = tuple(args.image_size)
-    fit, held = split_marks(to_vp1, args.fit_fraction, args.seed)
-    print(f"session {args.gt}: {len(marks)} measured distances ({sum(to_vp1)} toward vp1, {len(marks) - sum(to_vp1)} across); "
-          f"fit {len(fit)}, held out {len(held)} (fit fraction {args.fit_fraction}, seed {args.seed})")
-    if args.result:
-        start = load_system_result(args.result).camera(size)
-        print(f"start: camera_calibration of {args.result}")
-    else:
-        if args.pp is not None and len(args.pp) != 2:
-            raise ValueError("--pp needs two numbers")
-        start, how = start_from_vp1(args.vp1, [marks[i] for i in fit], [to_vp1[i] for i in fit], size, args.pp)
-        print(f"start: from --vp1 {tuple(args.vp1)} and the fit distances: {how} (roll 0)")
-    road_vp = None
-    if not args.no_lane_vp:
-        try:
-            road_vp = lines_intersection(gt["laneDivLines"])
-            shift = float(np.linalg.norm(road_vp - start.vanishing_point()))
-            print(f"road vanishing point of the {len(gt['laneDivLines'])} lane dividing lines: ({road_vp[0]:.2f}, {road_vp[1]:.2f}), "
-                  f"{shift:.1f} px from the start's")
-        except ValueError as exc:
-            print(f"lane dividing lines not used ({exc})")
-            road_vp = None
-    try:
-        result = calibrate_from_marks(start, marks, to_vp1, fit_fraction=args.fit_fraction, seed=args.seed,
-                                      road_vp=road_vp, fit_roll=args.fit_roll)
-    except ValueError as exc:
-        if road_vp is None:
-            raise
-        print(f"lane vanishing point not usable ({exc}); refining from the start as it is")
-        result = calibrate_from_marks(start, marks, to_vp1, fit_fraction=args.fit_fraction, seed=args.seed, fit_roll=args.fit_roll)
-    print(f"refinement model chosen by leave-one-out on the fit distances: {result.model}")
+    from .brno_calibrate import run_calibrate as run
 
-    e_start, e_ref = mark_errors(result.start, marks), mark_errors(result.refined, marks)
-    held_set = set(result.held_out)
-    print(f"\n{'#':>3} {'part':<8} {'kind':<6} {'known m':>8} {'start m':>8} {'start %':>8} {'refined m':>9} {'refined %':>9}")
-    for i, (m, es, er) in enumerate(zip(marks, e_start, e_ref)):
-        print(f"{i:>3} {'held-out' if i in held_set else 'fit':<8} {'toVP1' if to_vp1[i] else 'across':<6} {m[2]:>8.3f} "
-              f"{m[2] * (1 + es):>8.3f} {100 * es:>+8.2f} {m[2] * (1 + er):>9.3f} {100 * er:>+9.2f}")
-    table = {}
-    print(f"\n{'|relative error| %':<20} {'n':>3} {'start mean':>10} {'median':>7} {'p95':>7} {'max':>7} "
-          f"{'refined mean':>12} {'median':>7} {'p95':>7} {'max':>7}")
-    for part, idx in (("fit", result.fit), ("held-out", result.held_out), ("all", list(range(len(marks))))):
-        s, r = _stats(e_start[idx]), _stats(e_ref[idx])
-        table[part] = {"start": s, "refined": r}
-        print(f"{part:<20} {s['n']:>3} {_pct(s['mean']):>10} {_pct(s['median'])} {_pct(s['p95'])} {_pct(s['max'])} "
-              f"{_pct(r['mean']):>12} {_pct(r['median'])} {_pct(r['p95'])} {_pct(r['max'])}")
-    print(f"\ndecision: {result.message}")
-    cam = result.chosen
-    print(describe(cam))
-    write_calibration(cam, args.out)
-    rolled = abs(cam.roll) > 1e-12
-    centred = np.allclose(cam.principal_point, (cam.image_size[0] / 2, cam.image_size[1] / 2))
-    note = "" if not rolled and centred else " (as calib_matrix: the camera has a roll or an off-centre principal point)"
-    print(f"wrote {args.out}{note}")
-    if args.report:
-        report = {"gt": str(args.gt), "start": args.result or {"vp1": list(args.vp1)}, "fit": result.fit,
-                  "held_out": result.held_out, "model": result.model, "kept_start": result.kept_start,
-                  "message": result.message, "relative_errors": table,
-                  "road_vp": None if road_vp is None else [float(v) for v in road_vp],
-                  "chosen": {"focal": cam.focal, "tilt": cam.tilt, "pan": cam.pan, "height": cam.height,
-                             "roll": cam.roll, "principal_point": list(cam.principal_point), "P": cam.P.tolist()}}
-        write_text_atomic(args.report, json.dumps(report, indent=1, allow_nan=True) + "\n")
-    return 0
+    return run(args)
 
 
 def run_calib_eval(args) -> int:

@@ -38,6 +38,10 @@ def add_parser(sub) -> None:
     r.add_argument("--out", required=True, help="refined calibration XML")
     r.set_defaults(func=run_refine)
 
+    from .calib_auto import add_parser as add_auto
+
+    add_auto(cs)
+
     s = cs.add_parser("show", help="print a calibration: parameters, vanishing points, horizon")
     s.add_argument("file", help="official calibration XML or BrnoCompSpeed JSON")
     s.add_argument("--image-size", nargs=2, type=int, default=(1920, 1080), metavar=("W", "H"))

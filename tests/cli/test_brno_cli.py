@@ -85,14 +85,31 @@ def test_calibrate_keeps_the_start_when_refining_is_worse_on_held_out(session_di
 def test_calibrate_from_vp1_only(session_dir, tmp_path):
     out, report = tmp_path / "calib.xml", tmp_path / "report.json"
     r = run("brno", "calibrate", "--gt", session_dir / "gt_data.pkl", "--vp1", -370.809, -37.1511, "--out", out,
-            "--report", report, "--seed", 2)
+            "--report", report, "--seed", 2, "--method", "legacy")
     assert r.returncode == 0, r.stderr
     rep = json.loads(report.read_text())
     held = rep["relative_errors"]["held-out"]
     chosen = held["start"] if rep["kept_start"] else held["refined"]
     assert chosen["mean"] <= held["start"]["mean"] and chosen["mean"] < 0.04
-    cam = read_calibration(out, (1920, 1080))  # no roll, centred: the paper-form file
+    assert held["written"] == chosen
+    cam = read_calibration(out, (1920, 1080))  # legacy: no roll, centred: the paper-form file
     assert abs(cam.roll) < 1e-9 and cam.focal > 0
+
+
+def test_joint_calibrate_from_vp1_recovers_the_roll_from_the_measurement_lines(session_dir, tmp_path):
+    # the vp1-only start has roll 0; the measurement lines (through vp2) give the roll of the optimal calibration (-0.031 rad)
+    out, report = tmp_path / "calib.xml", tmp_path / "report.json"
+    r = run("brno", "calibrate", "--gt", session_dir / "gt_data.pkl", "--vp1", -370.809, -37.1511, "--out", out,
+            "--report", report, "--seed", 2)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(report.read_text())
+    assert rep["method"] == "joint" and not rep["kept_start"] and rep["written"] == "refined (joint)"
+    cam = read_calibration(out, (1920, 1080))
+    optimal = CameraModel.from_vanishing_points(*(json.loads((session_dir / OPTIMAL).read_text())["camera_calibration"][k]
+                                                  for k in ("vp1", "vp2", "pp", "scale")), (1920, 1080))
+    assert cam.roll == pytest.approx(optimal.roll, abs=0.005) and abs(optimal.roll) > 0.02
+    gt = load_gt_data(session_dir / "gt_data.pkl")
+    assert distance_errors(cam, gt, rep["held_out"])["all"]["rel_mean"] < 2.5
 
 
 def test_calib_eval_prints_the_table(session_dir):
@@ -201,3 +218,59 @@ def test_frames_writes_an_svld3d_scene_with_the_mask(tmp_path):
     cv2.imwrite(str(tmp_path / "small.png"), mask[:10, :10])
     r = run("brno", "frames", "--video", video, "--calib", calib, "--out", root, "--mask", tmp_path / "small.png")
     assert r.returncode == 2 and "small.png" in r.stderr and "Traceback" not in r.stderr
+
+
+# --------------------------------------------------------------------------- the report says which camera was written
+def _dev_session(reference_dir, name):
+    path = reference_dir / "brnocompspeed" / name
+    if not (path / "system_auto_calib.json").is_file():
+        pytest.skip(f"{path} not found")
+    return path
+
+
+@pytest.mark.parametrize("name, kept", [("session6_left", True), ("session5_right", False)])
+def test_calibrate_report_names_the_written_camera_and_the_rejected_one(reference_dir, tmp_path, name, kept):
+    s = _dev_session(reference_dir, name)
+    out, report = tmp_path / "calib.xml", tmp_path / "report.json"
+    r = run("brno", "calibrate", "--gt", s / "gt_data.pkl", "--result", s / "system_auto_calib.json", "--seed", 0,
+            "--out", out, "--report", report)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(report.read_text())
+    assert rep["kept_start"] is kept
+    written = "start (system_auto_calib.json)" if kept else "refined (joint)"
+    assert rep["written"] == written and f"WRITTEN camera = {written}" in r.stdout
+    status = {c["name"]: c["status"] for c in rep["candidates"]}
+    assert status == {"start (system_auto_calib.json)": "written" if kept else "rejected",
+                      "refined (joint)": "rejected" if kept else "written"}
+    rejected = next(c for c in rep["candidates"] if c["status"] == "rejected")
+    assert "held-out" in rejected["reason"] and "rejected: " in r.stdout
+    # the written file itself, measured with BrnoCompSpeed's road-plane distances, has the reported held-out error
+    gt = load_gt_data(s / "gt_data.pkl")
+    e_file = distance_errors(read_calibration(out, (1920, 1080)), gt, rep["held_out"])["all"]["rel_mean"]
+    assert e_file == pytest.approx(100 * rep["relative_errors"]["held-out"]["written"]["mean"], rel=1e-6)
+    e_rejected = 100 * rejected["held_out"]["mean"]
+    assert e_file < e_rejected  # the rejected candidate was worse on the held-out distances
+    start = json.loads((s / "system_auto_calib.json").read_text())["camera_calibration"]
+    e_start = distance_errors(CameraModel.from_vanishing_points(start["vp1"], start["vp2"], start["pp"], start["scale"],
+                                                                (1920, 1080)), gt, rep["held_out"])["all"]["rel_mean"]
+    assert e_file <= e_start
+
+
+def test_bench_calib_script_on_one_session(reference_dir, tmp_path):
+    s = _dev_session(reference_dir, "session6_right")
+    sessions = tmp_path / "sessions"
+    sessions.mkdir()
+    (sessions / s.name).symlink_to(s)
+    r = subprocess.run([sys.executable, str(Path(__file__).parents[2] / "scripts" / "bench_calib.py"), "--sessions", str(sessions),
+                        "--seeds", "0", "1", "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    table = (tmp_path / "out" / "table.txt").read_text()
+    assert "session6_right" in table and "worse than the start on 0 run(s)" in table
+    res = json.loads((tmp_path / "out" / "results.json").read_text())["session6_right"]
+    gt = load_gt_data(s / "gt_data.pkl")
+    start = json.loads((s / "system_auto_calib.json").read_text())["camera_calibration"]
+    cam = CameraModel.from_vanishing_points(start["vp1"], start["vp2"], start["pp"], start["scale"], (1920, 1080))
+    for run_ in res["runs"]:
+        _, held = split_marks([m["toVP1"] for m in gt["distanceMeasurement"]], 0.5, run_["seed"])
+        assert 100 * run_["start"] == pytest.approx(distance_errors(cam, gt, held)["all"]["rel_mean"], rel=1e-9)
+        assert run_["joint"] <= run_["start"] and {"auto", "auto+half"} <= set(run_)
