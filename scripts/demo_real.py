@@ -118,6 +118,19 @@ def train_config(round_name: str, pseudo: Path | None, cpu_bf16: str | None = No
     return path
 
 
+def side_by_side(top: Path, bottom: Path, out: Path, width: int = 960) -> None:
+    """One picture: ``top`` over ``bottom``, each resized to ``width`` px (e.g. a synthetic frame over a real one)."""
+    import cv2
+
+    rows = []
+    for path in (top, bottom):
+        image = cv2.imread(str(path))
+        if image is None:
+            raise FileNotFoundError(f"{path}: not a readable image")
+        rows.append(cv2.resize(image, (width, round(image.shape[0] * width / image.shape[1])), interpolation=cv2.INTER_AREA))
+    cv2.imwrite(str(out), np.concatenate(rows, 0), [cv2.IMWRITE_JPEG_QUALITY, 85])
+
+
 def real_predictions(bindir: Path, checkpoint: Path, out: Path) -> None:
     calib = next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))))
     folder = OUT / "real_input"
@@ -230,6 +243,9 @@ def main(argv=None) -> int:
        "--seed", TEST_SEED, "--workers", 2, "--quiet")
     sh(bindir / "simgen", "check", OUT / "data")
     sh(bindir / "simgen", "check", OUT / "test")
+    side_by_side(OUT / "data" / "JPEGImages" / "A_real_000003.jpg", unlabelled_real_frames()[0],
+                 OUT / "synthetic_vs_real.jpg")
+    print(f"   a synthetic frame over a real one: {OUT / 'synthetic_vs_real.jpg'}")
     t_gen = time.time()
     print("== 4. round 0: training on the synthetic frames", flush=True)
     round0 = OUT / "train_synthetic"
@@ -273,6 +289,9 @@ def main(argv=None) -> int:
               f"{PREDICT_THRESHOLD}); per frame: " + ", ".join(f"{k[-6:]} {v['found']}/{v['vehicles']} ({v['false_positives']} FP)"
                                                         for k, v in boxes["frames"].items()))
         results[tag] = {"name": name, "synthetic": synthetic, "real_labelled": real, "real_2d": boxes}
+        frame = unlabelled_real_frames()[0].stem
+        side_by_side(OUT / f"predict_real_{tag}" / "vis" / f"{frame}.jpg",
+                     OUT / f"predict_real_{tag}" / "vis" / "session0_center_000000.jpg", OUT / f"predictions_real_{tag}.jpg")
     elapsed = time.time() - t0
     print(f"\n   time: plate + generation {t_gen - t0:.0f} s, round 0 {t_train - t_gen:.0f} s, "
           f"total {elapsed:.0f} s; everything under {OUT}")
