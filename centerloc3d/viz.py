@@ -4,9 +4,15 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from .constants import OTHER_TYPE_COLOR, TYPE_COLORS
+
 # official vertex order: bottom 0-3, top 4-7 (see centerloc3d.geometry.boxes)
 BOX_EDGES = ((0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7))
-TYPE_COLORS = {"Car": (0, 200, 255), "Truck": (255, 120, 0), "Bus": (60, 220, 60)}  # RGB
+
+
+def type_color(name: str) -> tuple[int, int, int]:
+    """The RGB (0-255) drawing colour of vehicle type ``name`` (:data:`centerloc3d.constants.TYPE_COLORS`)."""
+    return TYPE_COLORS.get(name, OTHER_TYPE_COLOR)
 
 
 def draw_box3d(image: np.ndarray, vertex2d: np.ndarray, color=(0, 200, 255), thickness: int = 2,
@@ -32,6 +38,6 @@ def draw_objects(image: np.ndarray, objects, thickness: int = 2, label: bool = T
     """Draw :class:`~centerloc3d.io.svld3d.ObjectLabel` boxes (base points, centroids, types) on a copy of ``image``."""
     out = np.ascontiguousarray(image.copy())
     for obj in objects:
-        draw_box3d(out, obj.vertex2d, TYPE_COLORS.get(obj.type, (255, 255, 0)), thickness, obj.base_point, obj.centroid2d,
+        draw_box3d(out, obj.vertex2d, type_color(obj.type), thickness, obj.base_point, obj.centroid2d,
                    obj.type if label else None)
     return out

@@ -235,7 +235,7 @@ class _Cameras:
 # --------------------------------------------------------------------------- drawing
 def draw_detections(image: np.ndarray, det) -> np.ndarray:
     """An annotated copy of an RGB image: 3D boxes, type and score, 3D position (x, y) and dimensions."""
-    from ..viz import TYPE_COLORS, draw_box3d
+    from ..viz import draw_box3d, type_color
 
     cv2 = _cv2()
     out = np.ascontiguousarray(image.copy())
@@ -245,7 +245,7 @@ def draw_detections(image: np.ndarray, det) -> np.ndarray:
     font = cv2.FONT_HERSHEY_SIMPLEX
     names = det.names
     for i in np.argsort(det.score, kind="stable"):  # highest scores drawn last, on top
-        color = TYPE_COLORS.get(names[i], (255, 255, 0))
+        color = type_color(names[i])
         v = det.vertex2d[i]
         draw_box3d(out, v, color, thick, base_point=v[1], centroid=det.centroid2d[i])
         x, y = det.center3d[i, :2]

@@ -4,6 +4,7 @@ from __future__ import annotations
 import csv
 import io
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -56,6 +57,31 @@ def summary(rows) -> dict:
     worst = rows[int(np.argmax(d))]
     return {"n": len(rows), "median_px": float(np.median(d)), "max_px": float(d.max()),
             "worst": f"{worst.frame} line {worst.line}"}
+
+
+def vehicles_text(counts) -> str:
+    """``'4 vehicles (Bus 1, Car 3)'`` from a ``{type: count}`` mapping (types sorted; ``'0 vehicles (none)'``)."""
+    types = ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "none"
+    return f"{sum(counts.values())} vehicles ({types})"
+
+
+def report_lines(rows, csv_path, compared: str) -> list[str]:
+    """The summary lines of a conversion's 2D box distances: median and largest over the rows
+    (``compared``: which two rectangles), then where the per-object CSV is."""
+    s = summary(rows)
+    lines = []
+    if s["n"]:
+        lines.append(f"2D box distance ({compared}; largest side, px) over {s['n']} vehicles: "
+                     f"median {s['median_px']:.2f}, max {s['max_px']:.2f} ({s['worst']})")
+    lines.append(f"per-object distances: {csv_path}")
+    return lines
+
+
+def write_report_csv(rows, path, default) -> Path:
+    """:func:`write_csv` of ``rows`` at ``path``, or at ``default`` when ``path`` is None; returns the file's path."""
+    path = Path(path) if path is not None else Path(default)
+    write_csv(path, rows)
+    return path
 
 
 def write_csv(path, rows) -> None:

@@ -37,7 +37,7 @@ from ..geometry.kitti_boxes import kitti_corners, observation_angle, world_to_ki
 from ..geometry.road_frame import RoadFrame, decompose_camera
 from .files import DataFormatError, atomic_path, write_text_atomic
 from .kitti import KittiObject, write_calib, write_denorm, write_labels
-from .kitti_box2d import Box2dRow, summary, tight_rectangle, write_csv
+from .kitti_box2d import Box2dRow, report_lines, tight_rectangle, vehicles_text, write_report_csv
 from .kitti_import import map_class
 from .svld3d import DatasetLayout, read_annotation, read_calibration
 
@@ -182,23 +182,17 @@ def convert_to_kitti(src, out, report_csv=None, progress: bool = False) -> Expor
             listed = layout.read_split(name)
             write_text_atomic(out / "ImageSets" / f"{name}.txt", "".join(f"{i}\n" for i in listed))
             report.splits[name] = len(listed)
-    report.csv = Path(report_csv) if report_csv is not None else out / REPORT_CSV
-    write_csv(report.csv, report.rows)
+    report.csv = write_report_csv(report.rows, report_csv, out / REPORT_CSV)
     return report
 
 
 def format_export_report(report: ExportReport) -> str:
-    n = sum(report.objects.values())
-    types = ", ".join(f"{k} {v}" for k, v in sorted(report.objects.items())) or "none"
-    lines = [f"converted {report.frames} images, {n} vehicles ({types}) to KITTI + denorm files under {report.out}/training"]
+    lines = [f"converted {report.frames} images, {vehicles_text(report.objects)} to KITTI + denorm files "
+             f"under {report.out}/training"]
     if report.rebuilt:
         lines.append(f"{report.rebuilt} objects had no vertex3d: rebuilt from base_point, veh_size, perspective, veh_angle")
-    s = summary(report.rows)
-    if s["n"]:
-        lines.append(f"2D box distance (written bbox vs the tightest rectangle of the written 3D box through P2 and "
-                     f"denorm; largest side, px) over {s['n']} vehicles: median {s['median_px']:.2f}, "
-                     f"max {s['max_px']:.2f} ({s['worst']})")
-    lines.append(f"per-object distances: {report.csv}")
+    lines += report_lines(report.rows, report.csv,
+                          "written bbox vs the tightest rectangle of the written 3D box through P2 and denorm")
     if report.splits:
         lines.append("splits: " + ", ".join(f"{k} {v}" for k, v in report.splits.items()))
     return "\n".join(lines)

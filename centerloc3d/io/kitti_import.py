@@ -31,7 +31,7 @@ from ..geometry.kitti_boxes import kitti_to_world
 from .check import image_size_of
 from .files import DataFormatError, atomic_path
 from .kitti import KittiObject, read_calib, read_denorm, read_labels
-from .kitti_box2d import Box2dRow, summary, tight_rectangle, write_csv
+from .kitti_box2d import Box2dRow, report_lines, tight_rectangle, vehicles_text, write_report_csv
 from .kitti_camera import KITTI_CAMERA_HEIGHT, kitti_camera, level_plane
 from .kitti_layout import KittiFrame, find_frames
 from .svld3d import Annotation, DatasetLayout, ObjectLabel, write_annotation, write_calibration
@@ -211,16 +211,14 @@ def convert_to_svld3d(src, out, source: str = "kitti", camera_height: float | No
     for name, ids in splits.items():
         layout.write_split(name, ids)
         report.splits[name] = len(ids)
-    report.csv = Path(report_csv) if report_csv is not None else out / REPORT_CSV
-    write_csv(report.csv, report.rows)
+    report.csv = write_report_csv(report.rows, report_csv, out / REPORT_CSV)
     return report
 
 
 def format_import_report(report: ImportReport) -> str:
     """The summary printed by ``centerloc3d data convert``."""
-    n = sum(report.objects.values())
-    types = ", ".join(f"{k} {v}" for k, v in sorted(report.objects.items())) or "none"
-    lines = [f"converted {report.frames} frames, {n} vehicles ({types}) from {report.source} to SVLD-3D {report.out}"]
+    lines = [f"converted {report.frames} frames, {vehicles_text(report.objects)} from {report.source} "
+             f"to SVLD-3D {report.out}"]
     skipped = ", ".join(f"{k} {v}" for k, v in sorted(report.skipped.items()))
     lines.append(f"skipped: {sum(report.skipped.values())} objects of other types" + (f" ({skipped})" if skipped else ""))
     if report.behind_camera:
@@ -230,12 +228,8 @@ def format_import_report(report: ImportReport) -> str:
         how = "denorm planes" if report.source == "rope3d" else "level ground plane y = H"
         lines.append(f"ground: {how}; camera height over it median {np.median(h):.3f} m, range [{h.min():.3f}, {h.max():.3f}] m")
     lines.append(f"largest distance of a box bottom from the ground plane: {report.max_off_plane_m:.3f} m (kept in vertex3d)")
-    s = summary(report.rows)
-    if s["n"]:
-        lines.append(f"2D box distance (tightest rectangle of the projected 3D box, clipped to the image, vs the label's "
-                     f"box; largest side, px) over {s['n']} vehicles: median {s['median_px']:.2f}, max {s['max_px']:.2f} "
-                     f"({s['worst']})")
-    lines.append(f"per-object distances: {report.csv}")
+    lines += report_lines(report.rows, report.csv,
+                          "tightest rectangle of the projected 3D box, clipped to the image, vs the label's box")
     lines.append("splits: " + ", ".join(f"{k} {v}" for k, v in report.splits.items()))
     lines += ["note: " + n for n in report.notes]
     return "\n".join(lines)

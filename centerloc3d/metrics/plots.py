@@ -8,10 +8,14 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
+from ..constants import OTHER_TYPE_COLOR, TYPE_COLORS
 from ..geometry import box_corners_bev
 from ..io.files import write_bytes_atomic
 
-CLASS_COLORS = {"Car": "tab:orange", "Truck": "tab:blue", "Bus": "tab:green"}
+
+def _color(name: str) -> tuple[float, float, float]:
+    """Matplotlib RGB (0-1) of vehicle type ``name``: its boxes' colour in images (:data:`centerloc3d.constants.TYPE_COLORS`)."""
+    return tuple(c / 255.0 for c in TYPE_COLORS.get(name, OTHER_TYPE_COLOR))
 
 
 def _save(fig: Figure, path) -> None:
@@ -39,7 +43,7 @@ def _errors_vs_distance(rows, path, panels, title):
         err = np.array([fn(r) for r in rows], dtype=np.float64)
         for name in dict.fromkeys(names.tolist()):
             sel = names == name
-            ax.scatter(dist[sel], err[sel], s=6, alpha=0.5, color=CLASS_COLORS.get(name), label=name)
+            ax.scatter(dist[sel], err[sel], s=6, alpha=0.5, color=_color(name), label=name)
         cx, cy = _binned_mean(dist, err)
         if len(cx):
             ax.plot(cx, cy, "k.-", lw=1, label="mean (10 m bins)")
@@ -68,8 +72,18 @@ def plot_dimension_errors(rows, path) -> None:
                         "Dimension error vs distance from the camera")
 
 
-def _top_view_axes(ax, adjustable=None) -> None:
-    """World top view: equal scales, x across and y along the road (m), a light grid."""
+def _top_view(ax, feet, points=None, pad: float = 5.0, adjustable=None, marker_size: float = 8, label=None) -> None:
+    """World top view: the cameras' feet ``(M, 2)`` as black triangles; with ``points (N, 2)``, limits ``pad`` m
+    beyond them and the feet; equal scales, x across and y along the road (m), a light grid.
+
+    Shared by the evaluation report's :func:`plot_bev` and the detections' :func:`plot_detections_bev`.
+    """
+    feet = np.asarray(feet, dtype=np.float64).reshape(-1, 2)
+    ax.plot(feet[:, 0], feet[:, 1], "k^", ms=marker_size, **({} if label is None else {"label": label}))
+    if points is not None:
+        span = np.concatenate([np.asarray(points, dtype=np.float64).reshape(-1, 2), feet])
+        ax.set_xlim(span[:, 0].min() - pad, span[:, 0].max() + pad)
+        ax.set_ylim(span[:, 1].min() - pad, span[:, 1].max() + pad)
     ax.set_aspect("equal", adjustable=adjustable)
     ax.set_xlabel("x across the road (m)")
     ax.set_ylabel("y along the road (m)")
@@ -98,12 +112,7 @@ def plot_bev(bev, rows, path) -> None:
             ax.legend(fontsize=8)
     else:
         pts = np.zeros((0, 7))
-    ax.plot([0], [0], "k^", ms=8)  # the camera's foot
-    span = np.concatenate([pts[:, :2], [[0.0, 0.0]]])
-    pad = 5.0 + (pts[:, 3].max() if len(pts) else 0.0)
-    ax.set_xlim(span[:, 0].min() - pad, span[:, 0].max() + pad)
-    ax.set_ylim(span[:, 1].min() - pad, span[:, 1].max() + pad)
-    _top_view_axes(ax)
+    _top_view(ax, [[0.0, 0.0]], pts[:, :2], pad=5.0 + (pts[:, 3].max() if len(pts) else 0.0))  # the camera's foot
     ax2 = fig.add_subplot(1, 2, 2)
     if rows:
         g = np.array([[r["x_gt"], r["y_gt"]] for r in rows])
@@ -114,9 +123,8 @@ def plot_bev(bev, rows, path) -> None:
         ax2.legend(fontsize=8)
     else:
         ax2.text(0.5, 0.5, "no matched objects", ha="center", va="center", transform=ax2.transAxes)
-    ax2.plot([0], [0], "k^", ms=8)
     ax2.set_title("matched centres, all images")
-    _top_view_axes(ax2, adjustable="datalim")
+    _top_view(ax2, [[0.0, 0.0]], adjustable="datalim")
     _save(fig, path)
 
 
@@ -124,14 +132,12 @@ def plot_detections_bev(footprints: list[tuple[str, np.ndarray]], cameras: list[
     """Top view (world x, y) of detections without truth (``centerloc3d predict``'s ``bev.png``).
 
     Args:
-        footprints: ``[(type, (4, 2) corners (m))]``, coloured by type (:data:`centerloc3d.viz.TYPE_COLORS`).
+        footprints: ``[(type, (4, 2) corners (m))]``, coloured by type (:data:`centerloc3d.constants.TYPE_COLORS`).
         cameras: ``(3,)`` camera centres (m); their feet are drawn as triangles.
         path: the PNG written.
         title: the plot's title (default ``'detections, top view'``).
     """
     from matplotlib.collections import PolyCollection
-
-    from ..viz import TYPE_COLORS
 
     fig = Figure(figsize=(6, 8), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
@@ -139,16 +145,12 @@ def plot_detections_bev(footprints: list[tuple[str, np.ndarray]], cameras: list[
     pts = [np.zeros((0, 2))]
     for name in dict.fromkeys(n for n, _ in footprints):
         polys = np.stack([c for n, c in footprints if n == name])
-        rgb = np.array(TYPE_COLORS.get(name, (255, 255, 0))) / 255.0
+        rgb = _color(name)
         ax.add_collection(PolyCollection(polys, facecolors=[(*rgb, alpha)], edgecolors=[(*rgb, min(1.0, 2 * alpha))],
                                          linewidths=0.6, label=f"{name} ({len(polys)})"))
         pts.append(polys.reshape(-1, 2))
     cams = np.array([c[:2] for c in cameras]).reshape(-1, 2) if cameras else np.zeros((1, 2))
-    ax.plot(cams[:, 0], cams[:, 1], "k^", ms=9, label="camera")
-    span = np.concatenate(pts + [cams])
-    ax.set_xlim(span[:, 0].min() - 5, span[:, 0].max() + 5)
-    ax.set_ylim(span[:, 1].min() - 5, span[:, 1].max() + 5)
-    _top_view_axes(ax, adjustable="datalim")
+    _top_view(ax, cams, np.concatenate(pts), pad=5.0, adjustable="datalim", marker_size=9, label="camera")
     ax.legend(fontsize=8, loc="upper right")
     ax.set_title(title or "detections, top view")
     _save(fig, path)
@@ -162,7 +164,7 @@ def plot_pr_curves(curves, path) -> None:
         ax = fig.add_subplot(1, len(metrics), k + 1)
         for name, c in curves[metric].items():
             if len(c["recall"]):
-                ax.plot(c["recall"], c["precision"], lw=1.2, color=CLASS_COLORS.get(name), label=name)
+                ax.plot(c["recall"], c["precision"], lw=1.2, color=_color(name), label=name)
         ax.set_xlim(0, 1.02)
         ax.set_ylim(0, 1.02)
         ax.set_title(metric)
