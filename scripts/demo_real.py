@@ -262,7 +262,7 @@ def main(argv=None) -> int:
         for f in unlabelled_real_frames():
             (pseudo_in / f.name).write_bytes(f.read_bytes())
         sh(bindir / "centerloc3d", "pseudo-label", "--checkpoint", best, "--calib", calib, pseudo_in,
-           "--out", OUT / "pseudo", "--score-threshold", PREDICT_THRESHOLD, "--scene", scene)
+           "--out", OUT / "pseudo", "--score-threshold", PREDICT_THRESHOLD, "--road-scene", scene)
         round1 = OUT / "train"
         resume = ["--resume"] if (round1 / "last.pt").exists() else []
         sh(bindir / "centerloc3d", "train", "--config", train_config("round1", OUT / "pseudo", args.cpu_bf16), "--out", round1,

@@ -7,16 +7,7 @@ def add_parser(sub) -> None:
                                        "annotated frames or video, BEV plot, JSON lines)")
     p.add_argument("input", metavar="INPUT", help="an image (.jpg/.jpeg/.png/.bmp), a folder of images or a video")
     p.add_argument("--checkpoint", required=True, help="checkpoint written by 'centerloc3d train' (best.pt / last.pt)")
-    cam = p.add_mutually_exclusive_group(required=True)
-    cam.add_argument("--calib", help="camera: official calibration XML or BrnoCompSpeed system JSON")
-    cam.add_argument("--scene", help="camera: the camera of a scene YAML (the frames must have its image size)")
-    cam.add_argument("--kitti-calib", metavar="CALIB.txt",
-                     help="camera: a KITTI / Rope3D calib file (its P2) over the ground plane of --denorm or --camera-height")
-    ground = p.add_mutually_exclusive_group()
-    ground.add_argument("--denorm", metavar="DENORM.txt", help="with --kitti-calib: Rope3D ground plane file (a b c d, "
-                                                               "a x + b y + c z + d = 0 in camera coordinates)")
-    ground.add_argument("--camera-height", type=float, metavar="H", help="with --kitti-calib: the road is the level "
-                                                                         "plane y = H (m) in camera coordinates (KITTI: 1.65)")
+    add_camera_arguments(p)
     p.add_argument("--out", required=True, help="output folder (an SVLD-3D root LabelImg-3D opens)")
     p.add_argument("--score-threshold", type=float, default=None, help="drop detections below this score "
                                                                        "(default: the checkpoint's eval setting)")
@@ -39,14 +30,32 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from ..engine.predict import predict
+def add_camera_arguments(p) -> None:
+    """The frames' camera: ``--calib`` | ``--scene`` | ``--kitti-calib`` (with ``--denorm`` | ``--camera-height``)."""
+    cam = p.add_mutually_exclusive_group(required=True)
+    cam.add_argument("--calib", help="camera: official calibration XML or BrnoCompSpeed system JSON")
+    cam.add_argument("--scene", help="camera: the camera of a scene YAML (the frames must have its image size)")
+    cam.add_argument("--kitti-calib", metavar="CALIB.txt",
+                     help="camera: a KITTI / Rope3D calib file (its P2) over the ground plane of --denorm or --camera-height")
+    ground = p.add_mutually_exclusive_group()
+    ground.add_argument("--denorm", metavar="DENORM.txt", help="with --kitti-calib: Rope3D ground plane file (a b c d, "
+                                                               "a x + b y + c z + d = 0 in camera coordinates)")
+    ground.add_argument("--camera-height", type=float, metavar="H", help="with --kitti-calib: the road is the level "
+                                                                         "plane y = H (m) in camera coordinates (KITTI: 1.65)")
 
+
+def camera_kwargs(args) -> dict:
+    """``calib``, ``scene`` and ``ground`` of :func:`~centerloc3d.engine.predict.predict` from :func:`add_camera_arguments`."""
     ground = args.denorm if args.denorm is not None else args.camera_height
     if (args.kitti_calib is not None) != (ground is not None):
         raise ValueError("--kitti-calib needs --denorm or --camera-height, and they go only with --kitti-calib")
-    result = predict(args.checkpoint, args.input, args.out, calib=args.calib or args.kitti_calib, scene=args.scene,
-                     ground=ground, batch=args.batch,
+    return {"calib": args.calib or args.kitti_calib, "scene": args.scene, "ground": ground}
+
+
+def run(args) -> int:
+    from ..engine.predict import predict
+
+    result = predict(args.checkpoint, args.input, args.out, **camera_kwargs(args), batch=args.batch,
                      stride=args.stride, max_frames=args.max_frames, video_out=not args.no_video,
                      progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device,
                      brno_json=args.brno_json, runtime=args.runtime, onnx=args.onnx)

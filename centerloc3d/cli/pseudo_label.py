@@ -2,17 +2,19 @@
 from __future__ import annotations
 
 
+from .predict import add_camera_arguments, camera_kwargs
+
+
 def add_parser(sub) -> None:
     p = sub.add_parser("pseudo-label", help="label unlabelled frames with a checkpoint's confident detections that pass "
                                             "geometric checks (SVLD-3D root for training)")
     p.add_argument("input", metavar="INPUT", help="an image, a folder of images or a video")
     p.add_argument("--checkpoint", required=True, help="checkpoint written by 'centerloc3d train'")
-    cam = p.add_mutually_exclusive_group(required=True)
-    cam.add_argument("--calib", help="camera: official calibration XML or BrnoCompSpeed system JSON")
-    cam.add_argument("--scene-camera", metavar="SCENE", help="camera: the camera of a scene YAML (frames of its size)")
+    add_camera_arguments(p)
     p.add_argument("--out", required=True, help="output SVLD-3D root (JPEGImages, Annotations, Calib, vis, pseudo_labels.json)")
-    p.add_argument("--scene", default=None, help="scene YAML whose road extent (across) and region (along) a base point "
-                                                 "must lie in")
+    p.add_argument("--road-scene", default=None, metavar="SCENE",
+                   help="scene YAML whose road extent (across) and region (along) a base point must lie in "
+                        "(default: the --scene of the camera, when given)")
     p.add_argument("--road-mask", default=None, help="road mask image of the frames' size (white = road): base points "
                                                      "must project on it")
     p.add_argument("--score-threshold", type=float, default=0.5, help="least score kept (default 0.5)")
@@ -30,10 +32,11 @@ def checks_from_args(args, image_size=None):
     from ..engine.pseudo_label import PseudoLabelChecks
 
     road_x = road_y = mask = None
-    if args.scene is not None:
+    road_scene = args.road_scene or args.scene
+    if road_scene is not None:
         from ..scene import load_scene
 
-        scene = load_scene(args.scene)
+        scene = load_scene(road_scene)
         road_x = scene.road.extent_x
         _, _, y0, y1 = scene.region_bounds()
         road_y = (y0, y1)
@@ -52,8 +55,8 @@ def checks_from_args(args, image_size=None):
 def run(args) -> int:
     from ..engine.pseudo_label import pseudo_label
 
-    report = pseudo_label(args.checkpoint, args.input, args.out, checks_from_args(args), calib=args.calib,
-                          scene=args.scene_camera, progress=not args.quiet)
+    report = pseudo_label(args.checkpoint, args.input, args.out, checks_from_args(args), **camera_kwargs(args),
+                          progress=not args.quiet)
     removed = ", ".join(f"{k} {v}" for k, v in report["removed"].items())
     print(f"pseudo-labels: {report['kept']} kept on {report['frames']} frames (removed by check: {removed}) -> {args.out}")
     return 0

@@ -140,7 +140,7 @@ def _footprint_iou(box: np.ndarray, others: np.ndarray) -> np.ndarray:
     return inter / np.maximum(area(box) + area(others) - inter, 1e-12)
 
 
-def pseudo_label(checkpoint, input_path, out_dir, checks: PseudoLabelChecks, calib=None, scene=None,
+def pseudo_label(checkpoint, input_path, out_dir, checks: PseudoLabelChecks, calib=None, scene=None, ground=None,
                  progress: bool = True, K: int | None = None) -> dict:
     """Pseudo-labels of the frames of ``input_path`` (an image, a folder or a video) under ``out_dir``.
 
@@ -148,7 +148,8 @@ def pseudo_label(checkpoint, input_path, out_dir, checks: PseudoLabelChecks, cal
     ``checks`` and written as an SVLD-3D root (see
     :func:`~centerloc3d.engine.predict.predict`); returns (and writes to
     ``out_dir/pseudo_labels.json``) the counts: frames, kept labels, per check
-    the detections it removed, and the settings.
+    the detections it removed, and the settings. ``calib``, ``scene``,
+    ``ground``: the frames' camera, as for :func:`~centerloc3d.engine.predict.predict`.
     """
     from ..io.files import write_bytes_atomic
     from .predict import predict
@@ -156,7 +157,7 @@ def pseudo_label(checkpoint, input_path, out_dir, checks: PseudoLabelChecks, cal
     from ..io.svld3d import read_annotation
 
     out = Path(out_dir)
-    result = predict(checkpoint, input_path, out, calib=calib, scene=scene, progress=progress, K=K,
+    result = predict(checkpoint, input_path, out, calib=calib, scene=scene, ground=ground, progress=progress, K=K,
                      score_threshold=checks.score_threshold, video_out=False, select=checks)
     # the training list: frames with at least one pseudo-label (a frame without any teaches only "no vehicle here")
     labelled = sorted(f.stem for f in (out / "Annotations").glob("*.xml") if read_annotation(f).objects)

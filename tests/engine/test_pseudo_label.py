@@ -82,7 +82,7 @@ def test_the_command_writes_a_training_root_of_checked_labels(one_step_checkpoin
     decoded = sum(1 for _ in open(plain / "detections.jsonl"))
     # sizes and vertices unchecked here (an untrained network's are arbitrary; the checks are tested above): what is
     # left is the overlap check (an untrained network's boxes rarely overlap), and the plumbing to a training root
-    assert main(["pseudo-label", "--checkpoint", str(ckpt), "--scene-camera", str(scene), str(root / "JPEGImages"),
+    assert main(["pseudo-label", "--checkpoint", str(ckpt), "--scene", str(scene), str(root / "JPEGImages"),
                  "--out", str(out), "--score-threshold", "0.0", "--max-reprojection", "1e6", "--size-tolerance", "1e6",
                  "--quiet"]) == 0
     report = json.loads((out / "pseudo_labels.json").read_text())
