@@ -141,7 +141,7 @@ def real_predictions(bindir: Path, checkpoint: Path, out: Path) -> None:
        "--score-threshold", PREDICT_THRESHOLD, "--quiet")
 
 
-BOXES_2D = ROOT / "scenes" / "A_real_frames_2d.yaml"
+BOXES_2D = ROOT / "scenes" / "labels" / "A_real_frames_2d.yaml"  # hand-drawn boxes of real frames (not a scene)
 
 
 def _iou(a, b) -> float:
