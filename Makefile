@@ -11,7 +11,7 @@ STAMP := $(VENV)/.installed
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 libosmesa6 chromium
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup system-deps test demo demo-real bench-simgen bench-model bench-train bench-calib-sweep bench-calib clean
+.PHONY: setup system-deps test demo demo-real bench-simgen bench-model bench-train bench-calib-sweep bench-calib bench-infer clean
 
 setup: system-deps $(STAMP)
 
@@ -48,6 +48,9 @@ bench-simgen: setup
 
 bench-model: setup
 	$(PY) scripts/bench_model.py
+
+bench-infer: setup
+	$(PY) scripts/bench_infer.py
 
 bench-train: setup
 	$(PY) scripts/bench_train.py

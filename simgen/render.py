@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from centerloc3d.geometry import CameraModel
@@ -94,10 +95,18 @@ class Renderer:
             here and drawn with pyrender's flat shader, about twice as fast on
             a CPU rasteriser; ``pbr``: pyrender's physically based shader
             (specular highlights; needed for shadows).
+        fast: read back only what :meth:`render` uses (EGL; OSMesa has no
+            framebuffer objects and always takes pyrender's path): the colour
+            pass skips pyrender's depth blit, depth read and depth
+            linearisation in NumPy; the instance pass is scissored to the
+            rectangle that holds every vehicle's projected vertices (2 px of
+            margin) and reads back only that rectangle. The images and
+            instance masks are byte-identical to ``fast=False`` (pyrender's
+            own ``OffscreenRenderer.render`` read-back), which the tests check.
     """
 
     def __init__(self, image_size, backend: str = "egl", znear: float = 0.5, zfar: float = 3000.0,
-                 shading: str = "lambert"):
+                 shading: str = "lambert", fast: bool = True):
         if shading not in SHADINGS:
             raise ValueError(f"unknown shading {shading!r} (expected one of {SHADINGS})")
         self.shading = shading
@@ -107,6 +116,12 @@ class Renderer:
         self.znear, self.zfar = znear, zfar
         self.renderer = self.pr.OffscreenRenderer(*self.image_size)
         self._textures: dict = {}
+        self._pass = None  # "color" or "seg" while render() draws through the fast read-back, else None
+        self._scissor = None  # (x, y, w, h) in OpenGL window coordinates (origin bottom left) or None
+        self._readback: dict = {}  # reused read-back buffers per shape
+        self.fast = bool(fast) and self.renderer._platform.supports_framebuffers()
+        if self.fast:
+            self._install_fast_readback()
 
     def close(self) -> None:
         if self.renderer is not None:
@@ -118,6 +133,76 @@ class Renderer:
 
     def __exit__(self, *exc):
         self.close()
+
+    # ------------------------------------------------------------------ fast read-back
+    def _install_fast_readback(self) -> None:
+        """Route pyrender's main-framebuffer read-back through :meth:`_fast_read` while :meth:`render` draws.
+
+        Outside :meth:`render` (``self._pass`` None) pyrender behaves as shipped.
+        """
+        from OpenGL import GL
+
+        self._gl = GL
+        inner = self.renderer._renderer
+        configure, read = inner._configure_forward_pass_viewport, inner._read_main_framebuffer
+
+        def configure_viewport(flags):
+            configure(flags)
+            if self._pass is not None and self._scissor is not None:
+                GL.glEnable(GL.GL_SCISSOR_TEST)  # the clear, the drawing and the blit stay inside
+                GL.glScissor(*self._scissor)
+            else:
+                GL.glDisable(GL.GL_SCISSOR_TEST)
+
+        def read_main_framebuffer(scene, flags):
+            return read(scene, flags) if self._pass is None else self._fast_read()
+
+        inner._configure_forward_pass_viewport = configure_viewport
+        inner._read_main_framebuffer = read_main_framebuffer
+
+    def _fast_read(self):
+        """Resolve the multisampled colour (as pyrender does) and read RGBA in OpenGL's row order; no depth."""
+        GL, inner = self._gl, self.renderer._renderer
+        w, h = inner._main_fb_dims
+        x, y, rw, rh = self._scissor if self._scissor is not None else (0, 0, w, h)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, inner._main_fb_ms)
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, inner._main_fb)
+        GL.glBlitFramebuffer(x, y, x + rw, y + rh, x, y, x + rw, y + rh, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR)
+        GL.glDisable(GL.GL_SCISSOR_TEST)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, inner._main_fb)
+        buf = self._readback.get((rh, rw))
+        if buf is None:
+            if len(self._readback) > 4:
+                self._readback.clear()
+            buf = self._readback[(rh, rw)] = np.empty((rh, rw, 4), dtype=np.uint8)
+        GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 4)
+        GL.glReadPixels(x, y, rw, rh, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, buf)
+        return buf, None
+
+    def vehicle_rect(self, camera: CameraModel, vehicles, margin: int = 2):
+        """``(x, y, w, h)`` in OpenGL window coordinates holding every pixel a vehicle can cover, None when
+        a vertex is not safely in front of the near plane (then the whole image), ``(0, 0, 0, 0)`` when
+        no vehicle meets the image.
+
+        A triangle covers only pixels whose centre lies in the convex hull of
+        its projected vertices; pixel ``(u, v)`` of the camera model is
+        OpenGL's window pixel ``(u, H - 1 - v)``.
+        """
+        w, h = self.image_size
+        K, R, C = camera_intrinsics_pose(camera)
+        pts = [part.mesh.vertices @ pose[:3, :3].T + pose[:3, 3] for parts, pose in vehicles for part in parts]
+        if not pts:
+            return 0, 0, 0, 0
+        cam = (np.concatenate(pts) - C) @ R.T
+        if not np.all(cam[:, 2] > 1.01 * self.znear):
+            return None
+        uv = cam @ K.T
+        u, v = uv[:, 0] / uv[:, 2], uv[:, 1] / uv[:, 2]
+        x0, x1 = max(0, int(np.floor(u.min())) - margin), min(w, int(np.ceil(u.max())) + margin + 1)
+        r0, r1 = max(0, int(np.floor(v.min())) - margin), min(h, int(np.ceil(v.max())) + margin + 1)
+        if x1 <= x0 or r1 <= r0:
+            return 0, 0, 0, 0
+        return x0, h - r1, x1 - x0, r1 - r0
 
     # ------------------------------------------------------------------ building
     def texture(self, name: str):
@@ -223,11 +308,13 @@ class Renderer:
             raise ValueError("shadows need shading='pbr'")
         flags = pr.RenderFlags.RGBA | (pr.RenderFlags.FLAT if self.shading == "lambert" else 0)
         flags |= pr.RenderFlags.SHADOWS_DIRECTIONAL if shadows else 0
-        rgba, depth = self.renderer.render(scene, flags=flags)
         seg_map = {node: (0, 0, 0) for node in occluders}
         for k, nodes in enumerate(vehicle_nodes, 1):
             for node in nodes:
                 seg_map[node] = (k & 255, (k >> 8) & 255, 0)
+        if self.fast:
+            return self._render_fast(camera, scene, vehicles, flags, seg_map)
+        rgba, depth = self.renderer.render(scene, flags=flags)
         if vehicle_nodes:
             seg, _ = self.renderer.render(scene, flags=pr.RenderFlags.SEG, seg_node_map=seg_map)
             instances = seg[..., 0].astype(np.int32) + 256 * seg[..., 1].astype(np.int32)
@@ -236,3 +323,23 @@ class Renderer:
         # OSMesa returns RGB only: where nothing was drawn the depth buffer holds 0
         coverage = np.ascontiguousarray(rgba[..., 3]) if rgba.shape[-1] == 4 else np.where(depth > 0, 255, 0).astype(np.uint8)
         return RenderOutput(color=np.ascontiguousarray(rgba[..., :3]), alpha=coverage > 0, instances=instances, coverage=coverage)
+
+    def _render_fast(self, camera: CameraModel, scene, vehicles, flags, seg_map) -> RenderOutput:
+        """:meth:`render` through :meth:`_fast_read`: the same bytes as pyrender's read-back, without the depth."""
+        w, h = self.image_size
+        try:
+            self._pass, self._scissor = "color", None
+            buf, _ = self.renderer.render(scene, flags=flags)
+            rgba = cv2.flip(buf, 0)  # OpenGL's rows run bottom up; OpenCV's copies beat NumPy's strided ones
+            color, coverage = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB), cv2.extractChannel(rgba, 3)
+            instances = np.zeros((h, w), dtype=np.int32)
+            rect = self.vehicle_rect(camera, vehicles) if vehicles else (0, 0, 0, 0)
+            if rect is None or rect[2] * rect[3] > 0:
+                self._pass, self._scissor = "seg", rect
+                buf, _ = self.renderer.render(scene, flags=self.pr.RenderFlags.SEG, seg_node_map=seg_map)
+                x, y, rw, rh = rect if rect is not None else (0, 0, w, h)
+                ids = cv2.flip(buf, 0).view("<u4").reshape(rh, rw) & 0xFFFF  # red + 256 green, as pyrender's seg image
+                instances[h - y - rh:h - y, x:x + rw] = ids
+        finally:
+            self._pass, self._scissor = None, None
+        return RenderOutput(color=color, alpha=coverage > 0, instances=instances, coverage=coverage)

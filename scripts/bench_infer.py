@@ -1,0 +1,300 @@
+"""``make bench-infer``: inference speed on this machine, per runtime, against torch.compile's bare ResNet-50 backbone.
+
+For the paper's network (ResNet-50, 512x512, ``configs/paper.yaml``'s model) and
+the demo network (``configs/demo.yaml``'s model at its input size, 384x160 of a
+crop of 384x224 frames), with untrained weights (timing only; nothing is
+downloaded), for each runtime of :class:`~centerloc3d.engine.inference.Predictor`
+(``torch`` eager, channels-last; ``onnxruntime`` CPU, the checkpoint exported on
+the fly with a dynamic batch):
+
+- network latency: batch 1, the runner alone on a normalised input tensor;
+- pipeline latency: batch 1, ``Predictor([image], [P])`` = preprocessing (crop,
+  resize/letterbox, normalisation) + network + decoding + 3D back-projection,
+  on a 1920x1080 frame (paper network) or a 384x224 frame (demo network);
+- throughput: images/s of the pipeline at batch ``--batch`` (4);
+- end to end on a video: :func:`centerloc3d.engine.predict.predict` over a
+  short video of generated demo_A frames (decode + preprocessing + network +
+  decoding + 3D + writing the SVLD-3D folder, the JSON lines and the annotated
+  video), frames/s and the peak resident memory of that run (each run in its
+  own process, so the peak is its own).
+
+In the same run, the reference: the bare ResNet-50 backbone at 512x512,
+batch 1, compiled by ``torch.compile`` (inductor, channels-last, freezing), and
+the ratio of the paper network's pipeline latency with the best runtime to it
+(issue 14's target: <= 1.0). Absolute times move with the machine's load; the
+ratios measured in one run much less.
+
+Prints a table and writes ``runs/bench_infer/results.json``. About 3-5 minutes
+on a 2-core machine (compilation and the ONNX export of ResNet-50 take most).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import platform
+import resource
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+import yaml  # noqa: E402
+
+RUNTIMES = ("torch", "onnxruntime")
+VIDEO_SCENE = ROOT / "scenes" / "demo_A.yaml"
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process so far (MB).
+
+    ``resource.getrusage(RUSAGE_SELF).ru_maxrss`` (KiB on Linux), except that
+    Linux carries a parent's peak into a child across fork + exec (the
+    ``spawn`` children of the end-to-end runs would report this process's
+    peak): there the address space's own high-water mark, ``VmHWM`` of
+    ``/proc/self/status``, is taken when it is available.
+    """
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def time_ms(fn, warmup: int, repeat: int) -> dict:
+    """Median and min wall milliseconds of ``fn()`` after ``warmup`` untimed calls."""
+    with torch.no_grad():
+        for _ in range(warmup):
+            fn()
+        samples = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            fn()
+            samples.append((time.perf_counter() - t0) * 1e3)
+    return {"median_ms": statistics.median(samples), "min_ms": min(samples)}
+
+
+def network_specs() -> dict:
+    """name -> (model config, data config, eval config) of the two networks."""
+    specs = {}
+    for name, cfg_file in (("paper_resnet50_512", "paper.yaml"), ("demo", "demo.yaml")):
+        cfg = yaml.safe_load((ROOT / "configs" / cfg_file).read_text())
+        model = {k: v for k, v in cfg.get("model", {}).items() if k != "pretrained"}
+        data = {k: cfg["data"][k] for k in ("input_size", "resize", "crop") if k in cfg.get("data", {})}
+        specs[name] = (model, data, cfg.get("eval", {}))
+    return specs
+
+
+def write_checkpoint(path: Path, model_cfg: dict, data: dict, ev: dict) -> Path:
+    """A checkpoint of an untrained network in the layout ``centerloc3d train`` writes (model + config)."""
+    from centerloc3d.engine.checkpoint import save_checkpoint
+    from centerloc3d.model import CenterLoc3D
+
+    torch.manual_seed(0)
+    model = CenterLoc3D.from_config(model_cfg).eval()
+    save_checkpoint(path, {"model": model.state_dict(), "config": {"model": model_cfg, "data": data, "eval": ev}})
+    return path
+
+
+def test_frame(name: str):
+    """``(image, P)``: a 1920x1080 frame of scene A's camera for the paper network, 384x224 of demo_A for the demo."""
+    from centerloc3d.scene import load_scene
+
+    scene = load_scene(ROOT / "scenes" / ("A.yaml" if name.startswith("paper") else "demo_A.yaml"))
+    cam = scene.camera_model()
+    w, h = cam.image_size
+    image = np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    return image, cam.P
+
+
+def bench_network(name: str, ckpt: Path, runtime: str, args) -> dict:
+    from centerloc3d.data.dataset import normalize_image
+    from centerloc3d.engine.inference import Predictor
+
+    t0 = time.perf_counter()
+    pred = Predictor.from_checkpoint(ckpt, device="cpu", runtime=runtime, dynamic_batch=True)
+    setup = time.perf_counter() - t0
+    w, h = pred.input_size
+    image, P = test_frame(name)
+    x = torch.stack([normalize_image(np.zeros((h, w, 3), dtype=np.uint8))])
+    reps = args.repeat if name == "demo" else max(3, args.repeat // 2)
+    net = time_ms(lambda: pred.runner(x), args.warmup, reps)
+    pipe = time_ms(lambda: pred([image], [P]), args.warmup, reps)
+    b = args.batch
+    batch = time_ms(lambda: pred([image] * b, [P] * b), 1, max(2, reps // 2))
+    return {"network": name, "runtime": runtime, "input_size": [w, h], "image_size": list(image.shape[1::-1]),
+            "setup_s": setup, "network_latency_ms": net["median_ms"], "network_latency_min_ms": net["min_ms"],
+            "pipeline_latency_ms": pipe["median_ms"], "pipeline_latency_min_ms": pipe["min_ms"],
+            "throughput_batch": b, "throughput_images_per_s": 1e3 * b / batch["median_ms"],
+            "peak_rss_mb_so_far": peak_rss_mb()}
+
+
+def bench_compiled_backbone(args) -> dict:
+    """The reference: ResNet-50 (CenterLoc3D's backbone) at 512x512, batch 1, torch.compile'd."""
+    import torch._inductor.config as inductor_config
+
+    from centerloc3d.model import CenterLoc3D
+
+    torch.manual_seed(0)
+    backbone = CenterLoc3D.from_config({"backbone": "resnet50"}).backbone.eval().to(memory_format=torch.channels_last)
+    x = torch.randn(1, 3, 512, 512).contiguous(memory_format=torch.channels_last)
+    row = {"network": "bare_resnet50_backbone_512", "runtime": "torch.compile"}
+    eager = time_ms(lambda: backbone(x), args.warmup, args.repeat)
+    row["eager_latency_ms"] = eager["median_ms"]
+    t0 = time.perf_counter()
+    try:
+        inductor_config.freezing = True
+        compiled = torch.compile(backbone)
+        with torch.no_grad():
+            compiled(x)
+        row["setup_s"] = time.perf_counter() - t0
+        t = time_ms(lambda: compiled(x), args.warmup, args.repeat)
+        row.update(network_latency_ms=t["median_ms"], network_latency_min_ms=t["min_ms"])
+    except Exception as exc:  # torch.compile needs a working C++ toolchain
+        row["error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}"
+    finally:
+        inductor_config.freezing = False
+    row["peak_rss_mb_so_far"] = peak_rss_mb()
+    return row
+
+
+def make_video(folder: Path, frames: int) -> Path:
+    """An mp4 of ``frames`` generated demo_A frames (the generator's JPEGs, in order)."""
+    import cv2
+
+    from simgen.dataset import generate
+
+    generate(VIDEO_SCENE, frames, folder / "frames", seed=0, workers=1, progress=False)
+    names = sorted((folder / "frames" / "JPEGImages").glob("*.jpg"))
+    first = cv2.imread(str(names[0]))
+    path = folder / "demo_A.mp4"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, first.shape[1::-1])
+    for name in names:
+        writer.write(cv2.imread(str(name)))
+    writer.release()
+    return path
+
+
+def _e2e_child(queue, ckpt: str, video: str, out: str, runtime: str, max_frames: int) -> None:
+    try:
+        from centerloc3d.engine.predict import predict
+
+        predict(ckpt, video, out, scene=str(VIDEO_SCENE), runtime=runtime, max_frames=2, progress=False)  # export, warm-up
+        r = predict(ckpt, video, out, scene=str(VIDEO_SCENE), runtime=runtime, max_frames=max_frames, progress=False)
+        queue.put({"frames": r.frames, "seconds": r.total_seconds, "fps": r.frames / r.total_seconds,
+                   "network_fps": r.network_fps, "peak_rss_mb": peak_rss_mb()})
+    except Exception as exc:  # reported in the table
+        queue.put({"error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}"})
+
+
+def bench_end_to_end(name: str, ckpt: Path, video: Path, runtime: str, max_frames: int, work: Path) -> dict:
+    """:func:`predict` over the video in a fresh process (its own peak memory); the 2-frame warm-up run is left out."""
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    p = ctx.Process(target=_e2e_child, args=(queue, str(ckpt), str(video), str(work / f"pred_{name}_{runtime}"),
+                                             runtime, max_frames))
+    p.start()
+    result = queue.get()
+    p.join()
+    return {"network": name, "runtime": runtime, "video": video.name, **result}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--warmup", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=6)
+    ap.add_argument("--batch", type=int, default=4, help="batch of the throughput measurement")
+    ap.add_argument("--video-frames", type=int, default=48, help="frames of the generated video")
+    ap.add_argument("--paper-video-frames", type=int, default=12, help="frames of it the paper network predicts")
+    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "bench_infer")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    import onnxruntime
+
+    machine = {"cpu": cpu_name(), "cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+               "torch": torch.__version__, "onnxruntime": onnxruntime.__version__, "python": platform.python_version()}
+    print(f"{machine['cpu']}, {machine['cpus']} CPUs, torch {machine['torch']} ({machine['torch_threads']} threads), "
+          f"onnxruntime {machine['onnxruntime']}; untrained weights, fp32")
+    t_start = time.perf_counter()
+    rows, e2e = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        ckpts = {name: write_checkpoint(work / f"{name}.pt", *spec) for name, spec in network_specs().items()}
+        for name, ckpt in ckpts.items():
+            for runtime in RUNTIMES:
+                rows.append(bench_network(name, ckpt, runtime, args))
+                r = rows[-1]
+                print(f"  {name:<20} {runtime:<12} network {r['network_latency_ms']:7.1f} ms  "
+                      f"pipeline {r['pipeline_latency_ms']:7.1f} ms  {r['throughput_images_per_s']:6.2f} img/s", flush=True)
+        ref = bench_compiled_backbone(args)
+        print(f"  reference: compiled bare ResNet-50 backbone "
+              f"{ref.get('network_latency_ms', float('nan')):.1f} ms (eager {ref['eager_latency_ms']:.1f} ms)"
+              + (f"  FAILED: {ref['error']}" if "error" in ref else ""), flush=True)
+        video = make_video(work, args.video_frames)
+        for name, runtime, n in [("demo", rt, args.video_frames) for rt in RUNTIMES]:
+            e2e.append(bench_end_to_end(name, ckpts[name], video, runtime, n, work))
+        paper = [r for r in rows if r["network"] == "paper_resnet50_512"]
+        best = min(paper, key=lambda r: r["pipeline_latency_ms"])
+        e2e.append(bench_end_to_end("paper_resnet50_512", ckpts["paper_resnet50_512"], video, best["runtime"],
+                                    args.paper_video_frames, work))
+    ref_ms = ref.get("network_latency_ms")
+    ratio = best["pipeline_latency_ms"] / ref_ms if ref_ms else None
+    demo_e2e = [r for r in e2e if r["network"] == "demo" and "fps" in r]
+    summary = {"best_runtime_paper": best["runtime"], "paper_pipeline_ms": best["pipeline_latency_ms"],
+               "compiled_backbone_ms": ref_ms, "ratio_pipeline_over_compiled_backbone": ratio,
+               "demo_end_to_end_fps_best": max((r["fps"] for r in demo_e2e), default=None),
+               "seconds": time.perf_counter() - t_start}
+
+    print()
+    print(f"{'network':<28}{'runtime':<14}{'input':>9}{'net ms':>9}{'pipe ms':>9}{'img/s@' + str(args.batch):>10}"
+          f"{'RSS MB':>9}")
+    for r in rows:
+        print(f"{r['network']:<28}{r['runtime']:<14}{'x'.join(map(str, r['input_size'])):>9}{r['network_latency_ms']:>9.1f}"
+              f"{r['pipeline_latency_ms']:>9.1f}{r['throughput_images_per_s']:>10.2f}{r['peak_rss_mb_so_far']:>9.0f}")
+    print(f"{ref['network']:<28}{ref['runtime']:<14}{'512x512':>9}{ref.get('network_latency_ms', float('nan')):>9.1f}"
+          f"{'':>9}{'':>10}{ref['peak_rss_mb_so_far']:>9.0f}")
+    print("(latency: median, batch 1; pipeline = preprocessing + network + decoding + 3D; RSS: this process's peak so far)")
+    print()
+    print(f"{'end to end on a video':<36}{'frames':>7}{'frames/s':>10}{'net fps':>9}{'peak RSS':>11}")
+    for r in e2e:
+        label = f"{r['network']} / {r['runtime']}"
+        if "error" in r:
+            print(f"{label:<36}  FAILED: {r['error']}")
+        else:
+            print(f"{label:<36}{r['frames']:>7}{r['fps']:>10.2f}{r['network_fps']:>9.2f}{r['peak_rss_mb']:>8.0f} MB")
+    print(f"(predict() on {args.video_frames} generated demo_A frames, 384x224 mp4: decode + preprocessing + network + "
+          "decoding + 3D + writing)")
+    print()
+    if ratio is not None:
+        print(f"paper network pipeline ({best['runtime']}) / compiled bare ResNet-50 backbone: {ratio:.2f}x (target <= 1.0)")
+    if summary["demo_end_to_end_fps_best"] is not None:
+        print(f"demo network end to end on a video: {summary['demo_end_to_end_fps_best']:.1f} frames/s (target >= 25)")
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / "results.json"
+    path.write_text(json.dumps({"machine": machine, "settings": vars(args) | {"out": str(args.out)}, "rows": rows,
+                                "reference": ref, "end_to_end": e2e, "summary": summary}, indent=2) + "\n")
+    print(f"written {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path} ({summary['seconds']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
