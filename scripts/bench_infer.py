@@ -35,7 +35,6 @@ import multiprocessing as mp
 import os
 import platform
 import resource
-import statistics
 import sys
 import tempfile
 import time
@@ -47,6 +46,11 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 import yaml  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_model import time_ms as bench_model_time_ms  # noqa: E402  (scripts/ is not a package)
+
+from centerloc3d.engine.machine_info import cpu_model  # noqa: E402
 
 RUNTIMES = ("torch", "onnxruntime")
 VIDEO_SCENE = ROOT / "scenes" / "demo_A.yaml"
@@ -70,27 +74,10 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
 def time_ms(fn, warmup: int, repeat: int) -> dict:
-    """Median and min wall milliseconds of ``fn()`` after ``warmup`` untimed calls."""
-    with torch.no_grad():
-        for _ in range(warmup):
-            fn()
-        samples = []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            fn()
-            samples.append((time.perf_counter() - t0) * 1e3)
-    return {"median_ms": statistics.median(samples), "min_ms": min(samples)}
+    """Median and min wall milliseconds of ``fn()`` after ``warmup`` untimed calls (bench_model's timer)."""
+    median, fastest = bench_model_time_ms(fn, warmup, repeat)
+    return {"median_ms": median, "min_ms": fastest}
 
 
 def network_specs() -> dict:
@@ -230,7 +217,7 @@ def main(argv=None) -> int:
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     import onnxruntime
 
-    machine = {"cpu": cpu_name(), "cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+    machine = {"cpu": cpu_model(), "cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
                "torch": torch.__version__, "onnxruntime": onnxruntime.__version__, "python": platform.python_version()}
     print(f"{machine['cpu']}, {machine['cpus']} CPUs, torch {machine['torch']} ({machine['torch_threads']} threads), "
           f"onnxruntime {machine['onnxruntime']}; untrained weights, fp32")
