@@ -144,45 +144,23 @@ def real_predictions(bindir: Path, checkpoint: Path, out: Path) -> None:
 BOXES_2D = ROOT / "scenes" / "labels" / "A_real_frames_2d.yaml"  # hand-drawn boxes of real frames (not a scene)
 
 
-def _iou(a, b) -> float:
-    w = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    h = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = w * h
-    return inter / max((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter, 1e-9)
-
-
 def real_2d_report(predictions: Path, iou: float = 0.5) -> dict:
-    """Vehicles found and detections on nothing in the real frames with hand-drawn 2D boxes (BOXES_2D).
-
-    A detection (the rectangle enclosing its projected 3D box) finds a vehicle at 2D IoU >= ``iou`` (each
-    vehicle once, detections by decreasing score); one overlapping an ``ignore`` box by IoU >= 0.3, or a
-    vehicle already found, is not counted; any other is a false positive.
-    """
-    import yaml
-
+    """Vehicles found and detections on nothing in the real frames with hand-drawn 2D boxes (BOXES_2D), by
+    :func:`centerloc3d.metrics.hand_boxes.match_hand_boxes` (a detection's rectangle: around its projected 3D box)."""
     from centerloc3d.io.svld3d import read_annotation
+    from centerloc3d.metrics.hand_boxes import match_hand_boxes, read_hand_boxes
 
-    hand = yaml.safe_load(BOXES_2D.read_text())
     out = {"frames": {}, "vehicles": 0, "found": 0, "false_positives": 0}
-    for frame, boxes in hand.items():
+    for frame, boxes in read_hand_boxes(BOXES_2D).items():
         xml = predictions / "Annotations" / f"{frame}.xml"
         if not xml.is_file():
             continue
-        dets = sorted(read_annotation(xml).objects, key=lambda o: -float(o.extra.get("score", 0)))
-        rects = [(o.vertex2d[:, 0].min(), o.vertex2d[:, 1].min(), o.vertex2d[:, 0].max(), o.vertex2d[:, 1].max())
-                 for o in dets]
-        vehicles, ignore = [v[:4] for v in boxes["vehicles"]], boxes.get("ignore", [])
-        found, fp = set(), 0
-        for r in rects:
-            best = max(range(len(vehicles)), key=lambda k: _iou(r, vehicles[k]) if k not in found else -1, default=None)
-            if best is not None and best not in found and _iou(r, vehicles[best]) >= iou:
-                found.add(best)
-            elif not any(_iou(r, g) >= 0.3 for g in ignore) and not any(_iou(r, vehicles[k]) >= iou for k in found):
-                fp += 1
-        out["frames"][frame] = {"vehicles": len(vehicles), "found": len(found), "false_positives": fp}
-        out["vehicles"] += len(vehicles)
-        out["found"] += len(found)
-        out["false_positives"] += fp
+        dets = read_annotation(xml).objects
+        rects = [(*o.vertex2d.min(0), *o.vertex2d.max(0)) for o in dets]
+        m = match_hand_boxes(rects, [float(o.extra.get("score", 0)) for o in dets], boxes["vehicles"], boxes["ignore"], iou)
+        out["frames"][frame] = {k: m[k] for k in ("vehicles", "found", "false_positives")}
+        for k in ("vehicles", "found", "false_positives"):
+            out[k] += m[k]
     return out
 
 
