@@ -95,14 +95,15 @@ def build_plate(bindir: Path) -> None:
     sh(bindir / command[0], *command[1:])
 
 
-def train_config(round_name: str, pseudo: Path | None, cpu_bf16: str | None = None) -> Path:
+def train_config(round_name: str, pseudo: Path | None, cpu_bf16: str | None = None, override: dict | None = None) -> Path:
     """configs/demo_real.yaml for one round (round 1: the pseudo-labelled real frames mixed in by weight), data
-    under OUT, ``schedule.cpu_bf16`` replaced when given."""
+    under OUT, ``schedule.cpu_bf16`` replaced when given, ``override`` (nested keys) merged in."""
     import yaml
 
     from centerloc3d.config_schema import load_yaml
+    from centerloc3d.engine.config import merge_config
 
-    data = load_yaml(CONFIG)
+    data = merge_config(load_yaml(CONFIG), override or {})
     data["data"]["train"][0]["root"] = str(OUT / "data")
     data["data"]["val"][0]["root"] = str(OUT / "data")
     if cpu_bf16 is not None:
@@ -200,6 +201,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-pseudo", action="store_true", help="round 0 only (no pseudo-label round)")
     ap.add_argument("--cpu-bf16", choices=("auto", "true", "false"), default=None,
                     help="replace the config's schedule.cpu_bf16 (false: float32 on any CPU)")
+    ap.add_argument("--override", type=json.loads, default=None, metavar="JSON",
+                    help='keys merged into configs/demo_real.yaml, e.g. \'{"data": {"input_size": [960, 480]}}\'')
     ap.add_argument("--scene-override", type=json.loads, default=None, metavar="JSON",
                     help='sections merged into scenes/A_real.yaml, e.g. \'{"traffic": {"style": "shaped"}}\' (ablations)')
     args = ap.parse_args(argv)
@@ -228,7 +231,7 @@ def main(argv=None) -> int:
     print("== 4. round 0: training on the synthetic frames", flush=True)
     round0 = OUT / "train_synthetic"
     resume = ["--resume"] if (round0 / "last.pt").exists() else []
-    sh(bindir / "centerloc3d", "train", "--config", train_config("round0", None, args.cpu_bf16), "--out", round0, *resume)
+    sh(bindir / "centerloc3d", "train", "--config", train_config("round0", None, args.cpu_bf16, args.override), "--out", round0, *resume)
     best = round0 / "best.pt"
     t_train = time.time()
     if not args.no_pseudo:
@@ -243,7 +246,7 @@ def main(argv=None) -> int:
            "--out", OUT / "pseudo", "--score-threshold", PREDICT_THRESHOLD, "--road-scene", scene)
         round1 = OUT / "train"
         resume = ["--resume"] if (round1 / "last.pt").exists() else []
-        sh(bindir / "centerloc3d", "train", "--config", train_config("round1", OUT / "pseudo", args.cpu_bf16), "--out", round1,
+        sh(bindir / "centerloc3d", "train", "--config", train_config("round1", OUT / "pseudo", args.cpu_bf16, args.override), "--out", round1,
            "--init-from", best, *resume)
         rounds = {"round 0 (synthetic only)": best, "round 1 (+ pseudo-labels)": round1 / "best.pt"}
     else:
