@@ -18,6 +18,11 @@ def add_parser(sub) -> None:
     p.add_argument("--score-threshold", type=float, default=None)
     p.add_argument("--one-class-per-peak", choices=("true", "false"), default=None,
                    help="decode one class per peak (true) or peaks per class (false); default: the checkpoint's eval section")
+    p.add_argument("--runtime", choices=("torch", "onnxruntime"), default="torch",
+                   help="network runtime (default torch; onnxruntime: CPU, the same preprocessing, decoding and metrics)")
+    p.add_argument("--onnx", default=None, metavar="MODEL.onnx",
+                   help="with --runtime onnxruntime: a model written by 'centerloc3d export' of this checkpoint, "
+                        "float32 or --int8 (default: the checkpoint exported on the fly, cached next to it)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
 
@@ -33,7 +38,8 @@ def run(args) -> int:
     result = evaluate_checkpoint(args.checkpoint, args.data, split, out, region=args.region,
                                  one_to_one=not args.official_matching, K=args.K, score_threshold=args.score_threshold,
                                  flat_list=args.flat_list, progress=not args.quiet,
-                                 one_class_per_peak=None if args.one_class_per_peak is None else args.one_class_per_peak == "true")
+                                 one_class_per_peak=None if args.one_class_per_peak is None else args.one_class_per_peak == "true",
+                                 runtime=args.runtime, onnx=args.onnx)
     print(headline(result))
     print(f"report: {out / 'report.md'}")
     if result["settings"]["skipped_files"]:
