@@ -57,12 +57,22 @@ def svld3d_dir(reference_dir) -> Path:
 
 
 @pytest.fixture(scope="session")
-def brno_session(reference_dir) -> Path:
+def brno_session(brno_reference_session) -> Path:
     """The BrnoCompSpeed reference session (gt_data.pkl, system_*.json, screen.png, video_mask.png)."""
-    path = reference_dir / "brnocompspeed" / "session0_left"
-    if not (path / "gt_data.pkl").is_file():
-        pytest.skip(f"BrnoCompSpeed reference session not found at {path}")
-    return path
+    return brno_reference_session("session0_left")
+
+
+@pytest.fixture(scope="session")
+def brno_reference_session(reference_dir):
+    """Factory: ``../shared/reference/brnocompspeed/{name}`` holding ``needs`` (default gt_data.pkl); skips naming it when absent."""
+
+    def get(name: str, needs: str = "gt_data.pkl") -> Path:
+        path = reference_dir / "brnocompspeed" / name
+        if not (path / needs).is_file():
+            pytest.skip(f"BrnoCompSpeed reference session not found: {path / needs}")
+        return path
+
+    return get
 
 
 @pytest.fixture(scope="session")

@@ -63,8 +63,6 @@ class _ExportGraph(nn.Module):
 
 def export_model(model: nn.Module, out, input_size, dynamic_batch: bool = False, metadata: dict | None = None) -> Path:
     """Write ``model`` (eval mode, CPU) as ONNX to ``out`` (atomically); ``input_size`` ``(W, H)``."""
-    import onnx
-
     w, h = check_input_size(input_size)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -77,15 +75,22 @@ def export_model(model: nn.Module, out, input_size, dynamic_batch: bool = False,
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
         torch.onnx.export(graph, (x,), str(tmp), dynamo=False, input_names=[INPUT_NAME], output_names=list(OUTPUT_NAMES),
                           dynamic_axes=dynamic_axes, opset_version=OPSET, do_constant_folding=True)
-        proto = onnx.load(str(tmp))
-        meta = {"centerloc3d.input_size": f"{w} {h}", "centerloc3d.dynamic_batch": str(bool(dynamic_batch)).lower(),
-                **{f"centerloc3d.{k}": str(v) for k, v in (metadata or {}).items()}}
-        for key, value in meta.items():
-            entry = proto.metadata_props.add()
-            entry.key, entry.value = key, value
-        onnx.checker.check_model(proto)
-        onnx.save(proto, str(tmp))
+        write_metadata(tmp, {"centerloc3d.input_size": f"{w} {h}", "centerloc3d.dynamic_batch": str(bool(dynamic_batch)).lower(),
+                             **{f"centerloc3d.{k}": str(v) for k, v in (metadata or {}).items()}})
     return out
+
+
+def write_metadata(path, meta: dict) -> None:
+    """Replace the metadata of the ONNX file ``path`` by ``meta`` (str -> str), check the model and save it in place."""
+    import onnx
+
+    proto = onnx.load(str(path))
+    del proto.metadata_props[:]
+    for key, value in meta.items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = key, value
+    onnx.checker.check_model(proto)
+    onnx.save(proto, str(path))
 
 
 def export_checkpoint(checkpoint, out, input_size=None, dynamic_batch: bool = False) -> Path:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.files import atomic_path
-from .onnx_export import INPUT_NAME, OUTPUT_NAMES
+from .onnx_export import INPUT_NAME, OUTPUT_NAMES, write_metadata
 
 DEFAULT_CALIB_FRAMES = 64
 
@@ -130,16 +130,10 @@ def quantize_model(float_onnx, out, calib_inputs, keep_head_convs_float: bool = 
                             per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
                             nodes_to_exclude=exclude, calibrate_method=CalibrationMethod.MinMax,
                             extra_options={"QDQKeepRemovableActivations": True})
-            proto = onnx.load(str(tmp))
-            del proto.metadata_props[:]
             meta = {e.key: e.value for e in source.metadata_props}
             meta.update({f"centerloc3d.{k}": str(v) for k, v in (metadata or {}).items()})
             meta["centerloc3d.float_nodes"] = ",".join(exclude)
-            for key, value in meta.items():
-                entry = proto.metadata_props.add()
-                entry.key, entry.value = key, value
-            onnx.checker.check_model(proto)
-            onnx.save(proto, str(tmp))
+            write_metadata(tmp, meta)
     return out
 
 

@@ -50,11 +50,8 @@ def test_a_bad_start_is_fixed_and_the_written_camera_is_never_worse(seed):
 
 
 @pytest.fixture(scope="module")
-def session5_right(reference_dir):
-    path = reference_dir / "brnocompspeed" / "session5_right"
-    if not (path / "gt_data.pkl").is_file():
-        pytest.skip(f"{path} not found")
-    return path
+def session5_right(brno_reference_session):
+    return brno_reference_session("session5_right")
 
 
 def test_real_session_refined_from_its_automatic_start(session5_right):

@@ -221,16 +221,9 @@ def test_frames_writes_an_svld3d_scene_with_the_mask(tmp_path):
 
 
 # --------------------------------------------------------------------------- the report says which camera was written
-def _dev_session(reference_dir, name):
-    path = reference_dir / "brnocompspeed" / name
-    if not (path / "system_auto_calib.json").is_file():
-        pytest.skip(f"{path} not found")
-    return path
-
-
 @pytest.mark.parametrize("name, kept", [("session6_left", True), ("session5_right", False)])
-def test_calibrate_report_names_the_written_camera_and_the_rejected_one(reference_dir, tmp_path, name, kept):
-    s = _dev_session(reference_dir, name)
+def test_calibrate_report_names_the_written_camera_and_the_rejected_one(brno_reference_session, tmp_path, name, kept):
+    s = brno_reference_session(name, "system_auto_calib.json")
     out, report = tmp_path / "calib.xml", tmp_path / "report.json"
     r = run("brno", "calibrate", "--gt", s / "gt_data.pkl", "--result", s / "system_auto_calib.json", "--seed", 0,
             "--out", out, "--report", report)
@@ -256,8 +249,8 @@ def test_calibrate_report_names_the_written_camera_and_the_rejected_one(referenc
     assert e_file <= e_start
 
 
-def test_bench_calib_script_on_one_session(reference_dir, tmp_path):
-    s = _dev_session(reference_dir, "session6_right")
+def test_bench_calib_script_on_one_session(brno_reference_session, tmp_path):
+    s = brno_reference_session("session6_right", "system_auto_calib.json")
     sessions = tmp_path / "sessions"
     sessions.mkdir()
     (sessions / s.name).symlink_to(s)
