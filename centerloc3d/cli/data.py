@@ -47,8 +47,10 @@ def add_parser(sub) -> None:
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=run_export)
     from .data_convert import add_convert_parser
+    from .data_lift import add_lift_parser
 
     add_convert_parser(ds)
+    add_lift_parser(ds)
 
 
 def _spread(values) -> dict:
