@@ -147,22 +147,67 @@ BOXES_2D = ROOT / "scenes" / "labels" / "A_real_frames_2d.yaml"  # hand-drawn bo
 
 def real_2d_report(predictions: Path, iou: float = 0.5) -> dict:
     """Vehicles found and detections on nothing in the real frames with hand-drawn 2D boxes (BOXES_2D), by
-    :func:`centerloc3d.metrics.hand_boxes.match_hand_boxes` (a detection's rectangle: around its projected 3D box)."""
-    from centerloc3d.io.svld3d import read_annotation
+    :func:`centerloc3d.metrics.hand_boxes.match_hand_boxes` (a detection's rectangle: around its projected 3D box),
+    per frame and per direction of travel (``toward`` / ``away``: the scene's carriageway nearest to the ground point
+    under the middle of the box's bottom edge, back-projected with the official calibration)."""
+    from centerloc3d.io.svld3d import read_annotation, read_calibration
     from centerloc3d.metrics.hand_boxes import match_hand_boxes, read_hand_boxes
+    from centerloc3d.scene import load_scene
 
-    out = {"frames": {}, "vehicles": 0, "found": 0, "false_positives": 0}
+    road = load_scene(SCENE).road
+    camera = read_calibration(next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml")))), (1920, 1080))
+    out = {"frames": {}, "vehicles": 0, "found": 0, "false_positives": 0,
+           "by_direction": {d: {"vehicles": 0, "found": 0} for d in ("toward", "away")}}
     for frame, boxes in read_hand_boxes(BOXES_2D).items():
         xml = predictions / "Annotations" / f"{frame}.xml"
         if not xml.is_file():
             continue
-        dets = read_annotation(xml).objects
+        dets = [o for o in read_annotation(xml).objects if float(o.extra.get("score", 0)) >= PREDICT_THRESHOLD]
         rects = [(*o.vertex2d.min(0), *o.vertex2d.max(0)) for o in dets]
-        m = match_hand_boxes(rects, [float(o.extra.get("score", 0)) for o in dets], boxes["vehicles"], boxes["ignore"], iou)
+        m = match_hand_boxes(rects, [float(o.extra["score"]) for o in dets], boxes["vehicles"], boxes["ignore"], iou)
         out["frames"][frame] = {k: m[k] for k in ("vehicles", "found", "false_positives")}
         for k in ("vehicles", "found", "false_positives"):
             out[k] += m[k]
+        v = np.asarray(boxes["vehicles"], dtype=np.float64).reshape(-1, 4)
+        ground_x = camera.backproject(np.stack([(v[:, 0] + v[:, 2]) / 2, v[:, 3]], 1), 0.0)[:, 0]
+        for k, x in enumerate(ground_x):
+            c = min(road.carriageways, key=lambda c: abs(x - (c.offset + 0.5 * c.lanes * road.lane_width)))
+            out["by_direction"][c.direction]["vehicles"] += 1
+            out["by_direction"][c.direction]["found"] += int(k in m["found_index"])
     return out
+
+
+def labelled_by_direction(predictions: Path, gt_root: Path, along: float = 120.0, iou: float = 0.5) -> dict:
+    """Recall at 2D IoU >= ``iou`` (rectangles around the projected 3D boxes, detections at the demo's threshold) of
+    the labelled vehicles of ``gt_root`` within ``along`` m, per direction of travel of the carriageway nearest to
+    each vehicle: the synthetic counterpart of :func:`real_2d_report`'s split."""
+    from centerloc3d.io.svld3d import read_annotation
+    from centerloc3d.metrics.iou import iou2d
+    from centerloc3d.scene import load_scene
+
+    road = load_scene(SCENE).road
+    out = {d: {"vehicles": 0, "found": 0} for d in ("toward", "away")}
+    xywh = lambda objs: np.array([[*o.vertex2d.min(0), *(o.vertex2d.max(0) - o.vertex2d.min(0))] for o in objs]).reshape(-1, 4)  # noqa: E731
+    for xml in sorted((gt_root / "Annotations").glob("*.xml")):
+        gt = [o for o in read_annotation(xml).objects if o.vertex3d.mean(0)[1] <= along]
+        dets = [o for o in read_annotation(predictions / "Annotations" / xml.name).objects
+                if float(o.extra.get("score", 0)) >= PREDICT_THRESHOLD]
+        best = iou2d(xywh(gt), xywh(dets)).max(1) if gt and dets else np.zeros(len(gt))
+        for o, b in zip(gt, best):
+            x = o.vertex3d.mean(0)[0]
+            c = min(road.carriageways, key=lambda c: abs(x - (c.offset + 0.5 * c.lanes * road.lane_width)))
+            out[c.direction]["vehicles"] += 1
+            out[c.direction]["found"] += int(b >= iou)
+    return out
+
+
+def print_real_2d(boxes: dict) -> None:
+    d = boxes["by_direction"]
+    print(f"   real frames with our hand-drawn 2D boxes ({BOXES_2D.name}): {boxes['found']} of {boxes['vehicles']} "
+          f"vehicles found at 2D IoU >= 0.5 (toward the camera {d['toward']['found']} of {d['toward']['vehicles']}, "
+          f"away {d['away']['found']} of {d['away']['vehicles']}), {boxes['false_positives']} detections on nothing "
+          f"(score >= {PREDICT_THRESHOLD}); per frame: " + ", ".join(
+              f"{k[-6:]} {v['found']}/{v['vehicles']} ({v['false_positives']} FP)" for k, v in boxes["frames"].items()))
 
 
 def real_report(title: str, metrics_file: Path, predictions: Path) -> dict:
@@ -205,7 +250,24 @@ def main(argv=None) -> int:
                     help='keys merged into configs/demo_real.yaml, e.g. \'{"data": {"input_size": [960, 480]}}\'')
     ap.add_argument("--scene-override", type=json.loads, default=None, metavar="JSON",
                     help='sections merged into scenes/A_real.yaml, e.g. \'{"traffic": {"style": "shaped"}}\' (ablations)')
+    ap.add_argument("--lift-frames", nargs="+", metavar="FRAME", default=None,
+                    help="round 1 on these unlabelled real frames' hand-drawn boxes (scenes/labels/A_real_frames_2d.yaml) "
+                         "lifted to 3D (centerloc3d data lift) instead of pseudo-labels, e.g. session0_center_005213")
+    ap.add_argument("--report", metavar="PREDICTIONS", default=None,
+                    help="only print the hand-drawn-box report of a predictions folder (centerloc3d predict --out) of "
+                         "the real frames, at the demo's score threshold, and exit")
+    ap.add_argument("--gt", metavar="ROOT", default=None,
+                    help="with --report: the predictions are of the labelled (synthetic) frames of this SVLD-3D root; "
+                         "print their recall per direction of travel instead")
     args = ap.parse_args(argv)
+    if args.report and args.gt:
+        d = labelled_by_direction(Path(args.report), Path(args.gt))
+        print("   labelled vehicles within 120 m found at 2D IoU >= 0.5: " + ", ".join(
+            f"{k} {v['found']} of {v['vehicles']}" for k, v in d.items()))
+        return 0
+    if args.report:
+        print_real_2d(real_2d_report(Path(args.report)))
+        return 0
     OUT = Path(args.out).resolve()
     OUT.mkdir(parents=True, exist_ok=True)
     if not REAL.is_dir() or labelled_real_root() is None:
@@ -234,21 +296,33 @@ def main(argv=None) -> int:
     sh(bindir / "centerloc3d", "train", "--config", train_config("round0", None, args.cpu_bf16, args.override), "--out", round0, *resume)
     best = round0 / "best.pt"
     t_train = time.time()
-    if not args.no_pseudo:
+    calib = next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))))
+    if args.lift_frames:
+        print("== 5. round 1: synthetic + real frames with our hand-drawn boxes lifted to 3D (centerloc3d data lift)",
+              flush=True)
+        leaked = sorted(set(args.lift_frames) - {f.stem for f in unlabelled_real_frames()})
+        if leaked:
+            print(f"--lift-frames takes only the unlabelled real frames, not {', '.join(leaked)}", file=sys.stderr)
+            return 2
+        sh(bindir / "centerloc3d", "data", "lift", BOXES_2D, "--images", REAL / "real_frames_sceneA", "--calib", calib,
+           "--frames", *args.lift_frames, "--out", OUT / "lifted")
+        real_source, round1_name = OUT / "lifted", f"round 1 (+ lifted hand boxes of {', '.join(args.lift_frames)})"
+    elif not args.no_pseudo:
         print("== 5. pseudo-labels on the unlabelled real frames, then round 1 (synthetic + pseudo-labelled real)",
               flush=True)
-        calib = next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))))
         pseudo_in = OUT / "pseudo_input"
         pseudo_in.mkdir(exist_ok=True)
         for f in unlabelled_real_frames():
             (pseudo_in / f.name).write_bytes(f.read_bytes())
         sh(bindir / "centerloc3d", "pseudo-label", "--checkpoint", best, "--calib", calib, pseudo_in,
            "--out", OUT / "pseudo", "--score-threshold", PREDICT_THRESHOLD, "--road-scene", scene)
+        real_source, round1_name = OUT / "pseudo", "round 1 (+ pseudo-labels)"
+    if args.lift_frames or not args.no_pseudo:
         round1 = OUT / "train"
         resume = ["--resume"] if (round1 / "last.pt").exists() else []
-        sh(bindir / "centerloc3d", "train", "--config", train_config("round1", OUT / "pseudo", args.cpu_bf16, args.override), "--out", round1,
-           "--init-from", best, *resume)
-        rounds = {"round 0 (synthetic only)": best, "round 1 (+ pseudo-labels)": round1 / "best.pt"}
+        sh(bindir / "centerloc3d", "train", "--config", train_config("round1", real_source, args.cpu_bf16, args.override),
+           "--out", round1, "--init-from", best, *resume)
+        rounds = {"round 0 (synthetic only)": best, round1_name: round1 / "best.pt"}
     else:
         rounds = {"round 0 (synthetic only)": best}
     print("== 6. predictions on the real frames; metrics on the labelled real frame and the synthetic test set",
@@ -265,10 +339,7 @@ def main(argv=None) -> int:
         real = real_report(f"{name}: the labelled REAL frame (1 labelled car; unlabelled vehicles not scored)",
                            OUT / f"eval_real_{tag}" / "metrics.json", OUT / f"predict_real_{tag}")
         boxes = real_2d_report(OUT / f"predict_real_{tag}")
-        print(f"   real frames with our hand-drawn 2D boxes ({BOXES_2D.name}): {boxes['found']} of {boxes['vehicles']} "
-              f"vehicles found at 2D IoU >= 0.5, {boxes['false_positives']} detections on nothing (score >= "
-              f"{PREDICT_THRESHOLD}); per frame: " + ", ".join(f"{k[-6:]} {v['found']}/{v['vehicles']} ({v['false_positives']} FP)"
-                                                        for k, v in boxes["frames"].items()))
+        print_real_2d(boxes)
         results[tag] = {"name": name, "synthetic": synthetic, "real_labelled": real, "real_2d": boxes}
         frame = unlabelled_real_frames()[0].stem
         side_by_side(OUT / f"predict_real_{tag}" / "vis" / f"{frame}.jpg",
