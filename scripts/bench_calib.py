@@ -13,7 +13,9 @@ held-out distances of:
 * ``joint cand.``: the refined candidate of ``brno calibrate`` (before the safeguard);
 * ``joint``: the camera ``brno calibrate`` writes (the default);
 * ``all-marks``: the joint fit on ALL the distances (a reference: it has seen the held-out ones);
-* ``auto``: ``calib auto`` from screen.png alone (no marks; mask video_mask.png, priors 3.5 m, 3 m + 6 m);
+* ``auto``: ``calib auto`` from screen.png alone (no marks; mask video_mask.png, default priors: the road
+  standard, 3 m + 6 m dashes with 3.5 m lanes or 6 m + 12 m with 3.75 m lanes, chosen by the fit and the
+  camera height prior; the chosen one is printed after the confidence);
 * ``auto+half``: ``calib auto --marks`` with the fit half.
 
 Prints a per-video table (mean over seeds) and the summary over all runs
@@ -103,6 +105,8 @@ def bench_session(folder: Path, seeds) -> dict:
         info["auto_error"] = found
     elif found is not None:
         info["auto_confidence"] = found.result.confidence
+        info["auto_dash"] = list(found.dash)
+        info["auto_lane_width"] = found.lane_width
         info["auto_all_marks"] = mean_rel(found.result.camera, marks)
     return info
 
@@ -126,13 +130,14 @@ def main(argv=None) -> int:
     lines = [f"BrnoCompSpeed calibration benchmark: {len(folders)} session(s) under {args.sessions}, seeds {args.seeds}, "
              "fit on half of each direction's distances, scored on the other half",
              "mean |relative distance error| on the held-out distances (%), per video the mean over the seeds", ""]
-    lines.append(f"{'session':<16} {'start file':<32}" + "".join(f"{m:>12}" for m in METHODS) + "  auto conf.")
+    lines.append(f"{'session':<16} {'start file':<32}" + "".join(f"{m:>12}" for m in METHODS) + "  auto conf. (dashes)")
     for name, info in results.items():
         cells = []
         for m in METHODS:
             v = [r[m] for r in info["runs"] if m in r]
             cells.append(f"{fmt(np.mean(v)):>12}" if v else f"{'-':>12}")
-        conf = f"{info['auto_confidence']:.2f}" if "auto_confidence" in info else info.get("auto_error", "-")[:40]
+        conf = (f"{info['auto_confidence']:.2f} ({info['auto_dash'][0]:g}+{info['auto_dash'][1]:g} m)"
+                if "auto_confidence" in info else info.get("auto_error", "-")[:40])
         lines.append(f"{name:<16} {info['start_file']:<32}" + "".join(cells) + f"  {conf}")
     lines += ["", f"{'over all runs':<16} {'':<32}" + "".join(f"{m:>12}" for m in METHODS)]
     worse = []

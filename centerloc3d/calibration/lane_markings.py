@@ -26,11 +26,22 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Segments:
-    """Marking segments: ``ends (N, 2, 2)`` px, ``widths (N,)`` px (blob width), ``areas (N,)`` px."""
+    """Marking segments: ``ends (N, 2, 2)`` px, ``widths (N,)`` px (blob width), ``areas (N,)`` px, ``clipped_ends
+    (N, 2)`` bool: that end of the blob lies at the edge of the mask or of the image (it is not the marking's own
+    end; default all False); ``clipped (N,)``: either end is."""
 
     ends: np.ndarray
     widths: np.ndarray
     areas: np.ndarray
+    clipped_ends: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.clipped_ends is None:
+            object.__setattr__(self, "clipped_ends", np.zeros((len(self.widths), 2), dtype=bool))
+
+    @property
+    def clipped(self) -> np.ndarray:
+        return self.clipped_ends.any(axis=1)
 
     @property
     def centres(self) -> np.ndarray:
@@ -41,7 +52,7 @@ class Segments:
         return np.linalg.norm(self.ends[:, 1] - self.ends[:, 0], axis=1)
 
     def take(self, idx) -> "Segments":
-        return Segments(self.ends[idx], self.widths[idx], self.areas[idx])
+        return Segments(self.ends[idx], self.widths[idx], self.areas[idx], self.clipped_ends[idx])
 
     def __len__(self) -> int:
         return len(self.widths)
@@ -49,8 +60,16 @@ class Segments:
 
 def detect_marking_segments(image: np.ndarray, mask: np.ndarray | None = None, *, tophat_px: int = 21,
                             threshold: float = 35.0, min_length_px: float = 12.0, min_elongation: float = 4.0,
-                            min_area_px: int = 15) -> Segments:
-    """Bright elongated blobs of ``image`` (``(H, W)`` grey or ``(H, W, 3)`` BGR uint8) inside ``mask`` (``(H, W)`` bool)."""
+                            min_area_px: int = 15, whole_blobs: bool = False,
+                            half_max: bool = True) -> Segments:
+    """Bright elongated blobs of ``image`` (``(H, W)`` grey or ``(H, W, 3)`` BGR uint8) inside ``mask`` (``(H, W)`` bool).
+
+    With ``whole_blobs`` a blob is found in the whole image and kept when half of it or more lies
+    inside the mask, so that a dash crossing the mask's edge keeps its length; otherwise the blobs are cut at
+    the mask's edge (the default; flagged ``clipped``, as are blobs touching the image's edge).
+    With ``half_max`` (default) a blob's segment spans its pixels of at least half its own contrast (the 90th
+    percentile of its top-hat values): the fixed threshold makes blurred blobs longer than they are.
+    """
     img = np.asarray(image)
     if img.ndim == 3:
         img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
@@ -61,18 +80,31 @@ def detect_marking_segments(image: np.ndarray, mask: np.ndarray | None = None, *
     if mask is not None:
         if mask.shape != img.shape:
             raise ValueError(f"detect_marking_segments: mask shape {mask.shape} differs from the image's {img.shape}")
-        bw &= mask.astype(bool)
+        mask = mask.astype(bool)
+        if not whole_blobs:
+            bw &= mask
+    inside = np.ones(img.shape, np.uint8) if mask is None or whole_blobs else mask.astype(np.uint8)
+    inside[[0, -1], :] = 0
+    inside[:, [0, -1]] = 0
+    edge = cv2.erode(inside, np.ones((5, 5), np.uint8)) == 0  # within 2 px of the mask's (or the image's) edge
     n, labels, stats, _ = cv2.connectedComponentsWithStats(bw.astype(np.uint8), connectivity=8)
-    ends, widths, areas = [], [], []
+    ends, widths, areas, clipped = [], [], [], []
     for i in range(1, n):
         x, y, w, h, area = stats[i]
         if area < min_area_px:
             continue
         ys, xs = np.nonzero(labels[y:y + h, x:x + w] == i)
+        if mask is not None and whole_blobs and mask[ys + y, xs + x].mean() < 0.5:
+            continue
         pts = np.column_stack([xs + x, ys + y]).astype(np.float64)
         c = pts.mean(axis=0)
         _, s, vt = np.linalg.svd(pts - c, full_matrices=False)
         proj = (pts - c) @ vt[0]
+        if half_max:  # the blob's extent at half its own contrast: a blurred end is at the true end there
+            v = top[ys + y, xs + x].astype(np.float64)
+            keep = v >= 0.5 * np.percentile(v, 90)
+            if keep.sum() >= 3:
+                proj = proj[keep]
         length = float(proj.max() - proj.min())
         width = float(4.0 * s[1] / math.sqrt(len(pts))) if len(s) > 1 else 0.0
         if length < min_length_px or length < min_elongation * max(width, 1.0):
@@ -80,7 +112,16 @@ def detect_marking_segments(image: np.ndarray, mask: np.ndarray | None = None, *
         ends.append([c + proj.min() * vt[0], c + proj.max() * vt[0]])
         widths.append(width)
         areas.append(float(area))
-    return Segments(np.asarray(ends, dtype=np.float64).reshape(-1, 2, 2), np.asarray(widths), np.asarray(areas))
+        at_edge = edge[ys + y, xs + x]
+        if at_edge.any():  # which end: the blob's pixels at the edge lie near it along the axis
+            pe = ((pts - c) @ vt[0])[at_edge]
+            lo, hi = proj.min(), proj.max()
+            near = max(3.0, 0.1 * (hi - lo))
+            clipped.append([bool(np.any(pe <= lo + near)), bool(np.any(pe >= hi - near))])
+        else:
+            clipped.append([False, False])
+    return Segments(np.asarray(ends, dtype=np.float64).reshape(-1, 2, 2), np.asarray(widths), np.asarray(areas),
+                    np.asarray(clipped, dtype=bool).reshape(-1, 2))
 
 
 def _sines_to(vp: np.ndarray, seg: Segments) -> np.ndarray:
@@ -98,10 +139,28 @@ def _lines(seg: Segments) -> np.ndarray:
     return np.cross(a, b)
 
 
+def _pointing(vp: np.ndarray, seg: Segments, tol: float, end_px: float) -> np.ndarray:
+    """Segments ``(N,)`` pointing at ``vp``: angle within ``tol`` (its sine) or, for short segments whose direction
+    is uncertain, ends within ``end_px`` of the ray from the segment's centre to ``vp``."""
+    s = _sines_to(vp, seg)
+    return (s < tol) | (s * 0.5 * seg.lengths < end_px)
+
+
+WCAP = 1e9
+
+
 def road_vanishing_point(seg: Segments, *, seed: int = 0, iterations: int = 2000, angle_tol_deg: float = 1.0,
-                         above_row: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                         end_px: float = 1.5, cauchy_px: float = 3.0, above_row: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """RANSAC road vanishing point ``(2,)`` px and the inlier mask ``(N,)`` of ``seg``.
 
+    Hypotheses are scored, and the winner refined, with the segments that
+    point at them within ``angle_tol_deg``; the refinement is least squares of
+    the distances (px) of the vanishing point from the inliers' lines,
+    length-weighted and robust (Cauchy, scale ``cauchy_px``: a guard rail
+    bent by the lens or a curb off the road plane does not pull it); the returned inliers add the
+    short segments whose ends lie within ``end_px`` of the ray from their
+    centre to the vanishing point (the direction of a 30 px dash is
+    uncertain by several degrees; it still belongs to its lane line).
     ``above_row``: keep only hypotheses above that image row (a camera
     looking down sees the road vanish above the principal point).
     Raises ValueError with fewer than two segments or no hypothesis.
@@ -131,16 +190,25 @@ def road_vanishing_point(seg: Segments, *, seed: int = 0, iterations: int = 2000
     if best is None:
         raise ValueError("road_vanishing_point: no admissible intersection of the marking segments")
     inl = _sines_to(best, seg) < tol
-    for _ in range(3):  # length-weighted least squares on the inliers, then re-select them
+    for _ in range(3):  # robust length-weighted least squares on the inliers, then re-select them
         if inl.sum() < 2:
             break
         Ln = L[inl] / np.linalg.norm(L[inl, :2], axis=1, keepdims=True)
-        w = np.sqrt(weights[inl])[:, None]
-        vp = np.linalg.lstsq(Ln[:, :2] * w, -Ln[:, 2:] * w, rcond=None)[0].ravel()
+        vp = best
+        for _ in range(20):  # Cauchy weights on the distance (px) of the vanishing point from each line
+            d = Ln[:, :2] @ vp + Ln[:, 2]
+            w = np.sqrt(np.minimum(weights[inl], WCAP) / (1.0 + (d / cauchy_px) ** 2))[:, None]
+            new = np.linalg.lstsq(Ln[:, :2] * w, -Ln[:, 2:] * w, rcond=None)[0].ravel()
+            if not np.all(np.isfinite(new)):
+                break
+            done = np.linalg.norm(new - vp) < 1e-3
+            vp = new
+            if done:
+                break
         if np.all(np.isfinite(vp)):
             best = vp
         inl = _sines_to(best, seg) < tol
-    return best, inl
+    return best, _pointing(best, seg, tol, end_px)
 
 
 @dataclass(frozen=True)
@@ -183,8 +251,8 @@ def group_lane_lines(seg: Segments, vp, *, gap_deg: float = 0.6, min_total_px: f
     return lines
 
 
-def dash_comb(line: LaneLine, vp, *, period_ratio: float = 3.0, ratio_tol: float = 0.35, span_tol: float = 0.35,
-              phase_tol: float = 0.15) -> np.ndarray:
+def dash_comb(line: LaneLine, vp, *, period_ratio: float = 3.0, ratio_tol: float = 0.2, span_tol: float = 0.35,
+              phase_tol: float = 0.15, return_steps: bool = False):
     """Indices of the pieces of ``line`` that form a regular dash pattern (empty when none of 2 or more does).
 
     Along a road-parallel line the inverse image distance to the vanishing
@@ -194,15 +262,22 @@ def dash_comb(line: LaneLine, vp, *, period_ratio: float = 3.0, ratio_tol: float
     (relative) of ``period_ratio`` = (LENGTH + GAP) / LENGTH; a piece belongs
     to it when its span is within ``span_tol`` of ``sigma`` and its start
     within ``phase_tol * p`` of a whole number of steps. Hypotheses from every
-    pair of pieces (steps of 1-3 periods); the most pieces win, then the least
-    phase error.
+    pair of pieces (steps of 1-3 periods); the longest pieces in all (pixels:
+    real dashes, not the small fragments of posts and reflectors) win, then
+    the least phase error. A pattern with pieces of its span between its
+    steps (half as many as its gaps, or more) is refused: a line of equal
+    dashes and gaps, e.g. 1.5 m + 1.5 m, seen every other dash.
+
+    With ``return_steps`` returns ``(indices, steps)``: the whole number of
+    periods of each piece from the first one.
     """
     vp = np.asarray(vp, dtype=np.float64).reshape(2)
     s = np.linalg.norm(line.segments.ends - vp[None, None], axis=2)
     t = np.sort(1.0 / np.maximum(s, 1e-9), axis=1)
     spans, starts = t[:, 1] - t[:, 0], t[:, 0]
+    px = line.segments.lengths
     n = len(spans)
-    best, best_key = np.zeros(0, dtype=int), (1, 0.0)
+    best, best_steps, best_key = np.zeros(0, dtype=int), np.zeros(0, dtype=int), (0.0, 0.0)
     for i in range(n):
         for j in range(n):
             if j == i or starts[j] <= starts[i] or not (1 - span_tol < spans[j] / spans[i] < 1 / (1 - span_tol)):
@@ -214,12 +289,16 @@ def dash_comb(line: LaneLine, vp, *, period_ratio: float = 3.0, ratio_tol: float
                     continue
                 k = (starts - starts[i]) / p
                 phase = np.abs(k - np.round(k))
-                ok = (phase < phase_tol) & (np.abs(spans / sigma - 1.0) < span_tol)
+                same = np.abs(spans / sigma - 1.0) < span_tol
+                ok = (phase < phase_tol) & same
                 # one piece per step
                 steps = np.round(k[ok]).astype(int)
-                if len(np.unique(steps)) != len(steps):
+                if ok.sum() < 2 or len(np.unique(steps)) != len(steps):
                     continue
-                key = (int(ok.sum()), -float(phase[ok].sum()))
+                inside = same & ~ok & (starts > starts[ok].min()) & (starts < starts[ok].max())
+                if inside.sum() >= max(1.0, 0.5 * (ok.sum() - 1)):
+                    continue  # dashes like these between the steps: the pattern is not this one (a finer one)
+                key = (float(px[ok].sum()), -float(phase[ok].sum()))
                 if key > best_key:
-                    best, best_key = np.flatnonzero(ok), key
-    return best
+                    best, best_steps, best_key = np.flatnonzero(ok), steps - steps.min(), key
+    return (best, best_steps) if return_steps else best

@@ -18,9 +18,13 @@ def add_parser(cs) -> None:
                                   "prints a confidence in [0, 1].")
     a.add_argument("--image", required=True, help="a frame of the camera (PNG/JPEG), ideally without traffic")
     a.add_argument("--mask", help="road mask (same size; non-zero = road): markings are searched inside it")
-    a.add_argument("--lane-width", type=float, default=3.5, help="lane width prior (m)")
-    a.add_argument("--dash", nargs=2, type=float, default=(3.0, 6.0), metavar=("LENGTH", "GAP"),
-                   help="dash pattern of the lane dividers (m): dash length and gap")
+    a.add_argument("--lane-width", type=float, default=None,
+                   help="lane width prior (m; default: the road standard's, 3.5 m with a stated --dash)")
+    a.add_argument("--dash", nargs=2, type=float, default=None, metavar=("LENGTH", "GAP"),
+                   help="dash pattern of the lane dividers (m): dash length and gap (default: try the Czech road "
+                        "standards, 3 + 6 m with 3.5 m lanes and motorways' 6 + 12 m with 3.75 m lanes, and keep the "
+                        "first unless the other is 3 times more likely by the fit and a camera height prior of "
+                        "8 m within a factor 1.5)")
     a.add_argument("--marks", help="CSV u1,v1,u2,v2,metres: refine with these marks and the lane lines found")
     a.add_argument("--seed", type=int, default=0, help="seed of the vanishing-point RANSAC")
     a.add_argument("--picture", help="PNG of what was found (default: next to --out, *_found.png)")
@@ -56,13 +60,22 @@ def run_auto(args) -> int:
 
     image = _read_image(args.image)
     mask = read_mask(args.mask, image.shape[:2]) if args.mask else None
-    found = calibrate_image(image, mask, lane_width=args.lane_width, dash=tuple(args.dash), seed=args.seed)
+    found = calibrate_image(image, mask, lane_width=args.lane_width, dash=None if args.dash is None else tuple(args.dash),
+                            seed=args.seed)
     r = found.result
     vp = found.vanishing_point
     print(f"{len(found.segments)} marking segments, {int(found.inliers.sum())} toward the road vanishing point "
           f"({vp[0]:.1f}, {vp[1]:.1f}); {sum(found.dashed)} dashed and {len(found.dashed) - sum(found.dashed)} solid lane lines")
-    print(f"priors: lane width {args.lane_width:g} m, dashes {args.dash[0]:g} m + gaps {args.dash[1]:g} m; {r.message}")
-    print(f"confidence {r.confidence:.2f} (share of measurements within 10 % of the priors x min(1, n / 8))")
+    if len(found.candidates) > 1:
+        for c in found.candidates:
+            cc = c.result.camera
+            print(f"  road standard {c.name}: lane {c.lane_width:g} m, dashes {c.dash[0]:g} + {c.dash[1]:g} m -> "
+                  f"f {cc.focal:.0f} px, h {cc.height:.2f} m, fit cost {c.result.cost:.2f}, likelihood {c.likelihood:.3g}"
+                  + ("  <- chosen" if c.dash == found.dash and c.lane_width == found.lane_width else ""))
+    print(f"priors: lane width {found.lane_width:g} m, dashes {found.dash[0]:g} m + gaps {found.dash[1]:g} m; {r.message}")
+    print(f"confidence {r.confidence:.2f} (weighted share of measurements within 10 % of the priors x min(1, n / 4) "
+          "x the height prior" + (" x the chosen road standard's share of the likelihood)" if len(found.candidates) > 1
+                                  else ")"))
     cam = r.camera
     if args.marks:
         marks = read_marks(args.marks)

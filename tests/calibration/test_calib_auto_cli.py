@@ -32,10 +32,23 @@ def test_auto_writes_the_calibration_and_the_picture(files):
     r = run("calib", "auto", "--image", tmp / "frame.png", "--mask", tmp / "mask.png", "--out", tmp / "calib.xml")
     assert r.returncode == 0, r.stderr
     assert "confidence" in r.stdout and "road vanishing point" in r.stdout
+    # no --dash: both road standards are tried and the chosen one is named
+    assert "road standard road" in r.stdout and "road standard motorway" in r.stdout
+    assert "dashes 3 + 6 m" in r.stdout.split("<- chosen")[0].splitlines()[-1]
     cam = read_calibration(tmp / "calib.xml", true.image_size)
     assert cam.focal == pytest.approx(true.focal, rel=0.03) and cam.height == pytest.approx(true.height, rel=0.03)
     picture = cv2.imread(str(tmp / "calib_found.png"))
     assert picture is not None and picture.shape[0] > 100
+
+
+def test_auto_with_a_stated_dash_pattern_uses_it(files):
+    tmp, true = files
+    r = run("calib", "auto", "--image", tmp / "frame.png", "--mask", tmp / "mask.png", "--lane-width", "3.5",
+            "--dash", "3", "6", "--out", tmp / "stated.xml")
+    assert r.returncode == 0, r.stderr
+    assert "road standard" not in r.stdout and "priors: lane width 3.5 m, dashes 3 m + gaps 6 m" in r.stdout
+    cam = read_calibration(tmp / "stated.xml", true.image_size)
+    assert cam.focal == pytest.approx(true.focal, rel=0.03) and cam.height == pytest.approx(true.height, rel=0.03)
 
 
 def test_auto_with_marks_refines(files):
