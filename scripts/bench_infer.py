@@ -5,7 +5,9 @@ the demo network (``configs/demo.yaml``'s model at its input size, 384x160 of a
 crop of 384x224 frames), with untrained weights (timing only; nothing is
 downloaded), for each runtime of :class:`~centerloc3d.engine.inference.Predictor`
 (``torch`` eager, channels-last; ``onnxruntime`` CPU, the checkpoint exported on
-the fly with a dynamic batch):
+the fly with a dynamic batch; ``onnxruntime-int8``: its INT8 export, ``centerloc3d
+export --int8`` calibrated on a few frames of the generated video; ``--no-int8``
+leaves it out):
 
 - network latency: batch 1, the runner alone on a normalised input tensor;
 - pipeline latency: batch 1, ``Predictor([image], [P])`` = preprocessing (crop,
@@ -16,7 +18,9 @@ the fly with a dynamic batch):
   short video of generated demo_A frames (decode + preprocessing + network +
   decoding + 3D + writing the SVLD-3D folder, the JSON lines and the annotated
   video), frames/s and the peak resident memory of that run (each run in its
-  own process, so the peak is its own).
+  own process, so the peak is its own); with the stages overlapped in reader
+  and writer threads (the default) and one stage after the other
+  (``overlap=False``, ``predict --sequential``), for every runtime.
 
 In the same run, the reference: the bare ResNet-50 backbone at 512x512,
 batch 1, compiled by ``torch.compile`` (inductor, channels-last, freezing), and
@@ -52,7 +56,8 @@ from bench_model import time_ms as bench_model_time_ms  # noqa: E402  (scripts/ 
 
 from centerloc3d.engine.machine_info import cpu_model  # noqa: E402
 
-RUNTIMES = ("torch", "onnxruntime")
+RUNTIMES = ("torch", "onnxruntime", "onnxruntime-int8")
+INT8_CALIB_FRAMES = 4  # untrained weights: the calibration only has to run, timing is the point
 VIDEO_SCENE = ROOT / "scenes" / "demo_A.yaml"
 
 
@@ -113,12 +118,49 @@ def test_frame(name: str):
     return image, cam.P
 
 
-def bench_network(name: str, ckpt: Path, runtime: str, args) -> dict:
-    from centerloc3d.data.dataset import normalize_image
-    from centerloc3d.engine.inference import Predictor
+def export_int8_model(ckpt: Path, calib_root: Path, out: Path) -> tuple[Path, float]:
+    """The INT8 export of ``ckpt`` (dynamic batch) calibrated on ``calib_root``, and the seconds it took."""
+    from centerloc3d.engine.quantize import export_int8
 
     t0 = time.perf_counter()
-    pred = Predictor.from_checkpoint(ckpt, device="cpu", runtime=runtime, dynamic_batch=True)
+    path = export_int8(ckpt, out, calib_root, calib_frames=INT8_CALIB_FRAMES, dynamic_batch=True)
+    return path, time.perf_counter() - t0
+
+
+def load_predictor(ckpt: Path, runtime: str, onnx=None):
+    from centerloc3d.engine.inference import Predictor
+
+    if runtime == "onnxruntime-int8":
+        return Predictor.from_checkpoint(ckpt, device="cpu", runtime="onnxruntime", onnx=onnx)
+    return Predictor.from_checkpoint(ckpt, device="cpu", runtime=runtime, dynamic_batch=True)
+
+
+def pipeline_parts(pred, image, P, warmup: int, repeat: int) -> tuple[dict, dict]:
+    """Timings of the pipeline's two other parts, as :class:`Predictor` runs them: preprocessing (crop, resize or
+    letterbox, normalisation of one frame) and decoding (peaks, 3D back-projection) of the network's outputs."""
+    from centerloc3d.data.dataset import normalize_image
+    from centerloc3d.data.transforms import to_input_size
+    from centerloc3d.decode import decode
+    from centerloc3d.engine.inference import _bare_sample
+
+    def preprocess():
+        s = to_input_size(_bare_sample(image, P), pred.input_size, pred.resize, pred.crop)
+        return s, torch.stack([normalize_image(s.image)])
+
+    s, x = preprocess()
+    with torch.no_grad():
+        out = pred.runner(x)
+        Ps, As = torch.from_numpy(s.P[None]), torch.from_numpy(s.A[None])
+        post = time_ms(lambda: decode(out, Ps, As, K=pred.K, score_threshold=pred.score_threshold,
+                                      one_class_per_peak=pred.one_class_per_peak), warmup, repeat)
+    return time_ms(preprocess, warmup, repeat), post
+
+
+def bench_network(name: str, ckpt: Path, runtime: str, args, onnx=None) -> dict:
+    from centerloc3d.data.dataset import normalize_image
+
+    t0 = time.perf_counter()
+    pred = load_predictor(ckpt, runtime, onnx)
     setup = time.perf_counter() - t0
     w, h = pred.input_size
     image, P = test_frame(name)
@@ -126,11 +168,13 @@ def bench_network(name: str, ckpt: Path, runtime: str, args) -> dict:
     reps = args.repeat if name == "demo" else max(3, args.repeat // 2)
     net = time_ms(lambda: pred.runner(x), args.warmup, reps)
     pipe = time_ms(lambda: pred([image], [P]), args.warmup, reps)
+    pre, post = pipeline_parts(pred, image, P, args.warmup, reps)
     b = args.batch
     batch = time_ms(lambda: pred([image] * b, [P] * b), 1, max(2, reps // 2))
     return {"network": name, "runtime": runtime, "input_size": [w, h], "image_size": list(image.shape[1::-1]),
             "setup_s": setup, "network_latency_ms": net["median_ms"], "network_latency_min_ms": net["min_ms"],
             "pipeline_latency_ms": pipe["median_ms"], "pipeline_latency_min_ms": pipe["min_ms"],
+            "preprocess_ms": pre["median_ms"], "decode_ms": post["median_ms"],
             "throughput_batch": b, "throughput_images_per_s": 1e3 * b / batch["median_ms"],
             "peak_rss_mb_so_far": peak_rss_mb()}
 
@@ -181,28 +225,31 @@ def make_video(folder: Path, frames: int) -> Path:
     return path
 
 
-def _e2e_child(queue, ckpt: str, video: str, out: str, runtime: str, max_frames: int) -> None:
+def _e2e_child(queue, ckpt: str, video: str, out: str, runtime: str, max_frames: int, onnx, overlap: bool) -> None:
     try:
         from centerloc3d.engine.predict import predict
 
-        predict(ckpt, video, out, scene=str(VIDEO_SCENE), runtime=runtime, max_frames=2, progress=False)  # export, warm-up
-        r = predict(ckpt, video, out, scene=str(VIDEO_SCENE), runtime=runtime, max_frames=max_frames, progress=False)
+        kw = dict(scene=str(VIDEO_SCENE), runtime="onnxruntime" if runtime == "onnxruntime-int8" else runtime,
+                  onnx=onnx, overlap=overlap, progress=False)
+        predict(ckpt, video, out, max_frames=2, **kw)  # export, warm-up
+        r = predict(ckpt, video, out, max_frames=max_frames, **kw)
         queue.put({"frames": r.frames, "seconds": r.total_seconds, "fps": r.frames / r.total_seconds,
                    "network_fps": r.network_fps, "peak_rss_mb": peak_rss_mb()})
     except Exception as exc:  # reported in the table
         queue.put({"error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}"})
 
 
-def bench_end_to_end(name: str, ckpt: Path, video: Path, runtime: str, max_frames: int, work: Path) -> dict:
+def bench_end_to_end(name: str, ckpt: Path, video: Path, runtime: str, max_frames: int, work: Path, onnx=None,
+                     overlap: bool = True) -> dict:
     """:func:`predict` over the video in a fresh process (its own peak memory); the 2-frame warm-up run is left out."""
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    p = ctx.Process(target=_e2e_child, args=(queue, str(ckpt), str(video), str(work / f"pred_{name}_{runtime}"),
-                                             runtime, max_frames))
+    p = ctx.Process(target=_e2e_child, args=(queue, str(ckpt), str(video), str(work / f"pred_{name}_{runtime}_{overlap}"),
+                                             runtime, max_frames, None if onnx is None else str(onnx), overlap))
     p.start()
     result = queue.get()
     p.join()
-    return {"network": name, "runtime": runtime, "video": video.name, **result}
+    return {"network": name, "runtime": runtime, "overlap": overlap, "video": video.name, **result}
 
 
 def main(argv=None) -> int:
@@ -213,7 +260,9 @@ def main(argv=None) -> int:
     ap.add_argument("--video-frames", type=int, default=48, help="frames of the generated video")
     ap.add_argument("--paper-video-frames", type=int, default=12, help="frames of it the paper network predicts")
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "bench_infer")
+    ap.add_argument("--no-int8", action="store_true", help="leave the INT8 runtime out (its exports take ~1 min)")
     args = ap.parse_args(argv)
+    runtimes = RUNTIMES[:2] if args.no_int8 else RUNTIMES
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     import onnxruntime
 
@@ -226,50 +275,61 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         ckpts = {name: write_checkpoint(work / f"{name}.pt", *spec) for name, spec in network_specs().items()}
+        video = make_video(work, args.video_frames)  # its frames also calibrate the INT8 exports
+        int8 = {}
+        if "onnxruntime-int8" in runtimes:
+            for name, ckpt in ckpts.items():
+                int8[name], seconds = export_int8_model(ckpt, work / "frames", work / f"{name}_int8.onnx")
+                print(f"  {name:<20} INT8 export ({INT8_CALIB_FRAMES} calibration frames) {seconds:.0f} s", flush=True)
         for name, ckpt in ckpts.items():
-            for runtime in RUNTIMES:
-                rows.append(bench_network(name, ckpt, runtime, args))
+            for runtime in runtimes:
+                rows.append(bench_network(name, ckpt, runtime, args, int8.get(name) if runtime.endswith("int8") else None))
                 r = rows[-1]
-                print(f"  {name:<20} {runtime:<12} network {r['network_latency_ms']:7.1f} ms  "
-                      f"pipeline {r['pipeline_latency_ms']:7.1f} ms  {r['throughput_images_per_s']:6.2f} img/s", flush=True)
+                print(f"  {name:<20} {runtime:<16} network {r['network_latency_ms']:7.1f} ms  "
+                      f"pipeline {r['pipeline_latency_ms']:7.1f} ms (preprocessing {r['preprocess_ms']:.1f}, decoding "
+                      f"{r['decode_ms']:.1f})  {r['throughput_images_per_s']:6.2f} img/s", flush=True)
         ref = bench_compiled_backbone(args)
         print(f"  reference: compiled bare ResNet-50 backbone "
               f"{ref.get('network_latency_ms', float('nan')):.1f} ms (eager {ref['eager_latency_ms']:.1f} ms)"
               + (f"  FAILED: {ref['error']}" if "error" in ref else ""), flush=True)
-        video = make_video(work, args.video_frames)
-        for name, runtime, n in [("demo", rt, args.video_frames) for rt in RUNTIMES]:
-            e2e.append(bench_end_to_end(name, ckpts[name], video, runtime, n, work))
+        runs = [(rt, True) for rt in runtimes] + [(rt, False) for rt in runtimes]
+        for runtime, overlap in runs:
+            e2e.append(bench_end_to_end("demo", ckpts["demo"], video, runtime, args.video_frames, work,
+                                        int8.get("demo") if runtime.endswith("int8") else None, overlap))
         paper = [r for r in rows if r["network"] == "paper_resnet50_512"]
         best = min(paper, key=lambda r: r["pipeline_latency_ms"])
         e2e.append(bench_end_to_end("paper_resnet50_512", ckpts["paper_resnet50_512"], video, best["runtime"],
-                                    args.paper_video_frames, work))
+                                    args.paper_video_frames, work,
+                                    int8.get("paper_resnet50_512") if best["runtime"].endswith("int8") else None))
     ref_ms = ref.get("network_latency_ms")
     ratio = best["pipeline_latency_ms"] / ref_ms if ref_ms else None
     demo_e2e = [r for r in e2e if r["network"] == "demo" and "fps" in r]
     summary = {"best_runtime_paper": best["runtime"], "paper_pipeline_ms": best["pipeline_latency_ms"],
                "compiled_backbone_ms": ref_ms, "ratio_pipeline_over_compiled_backbone": ratio,
                "demo_end_to_end_fps_best": max((r["fps"] for r in demo_e2e), default=None),
+               "demo_end_to_end_fps": {r["runtime"] + ("" if r["overlap"] else " sequential"): r["fps"]
+                                       for r in e2e if r["network"] == "demo" and "fps" in r},
                "seconds": time.perf_counter() - t_start}
 
     print()
-    print(f"{'network':<28}{'runtime':<14}{'input':>9}{'net ms':>9}{'pipe ms':>9}{'img/s@' + str(args.batch):>10}"
+    print(f"{'network':<28}{'runtime':<18}{'input':>9}{'net ms':>9}{'pipe ms':>9}{'img/s@' + str(args.batch):>10}"
           f"{'RSS MB':>9}")
     for r in rows:
-        print(f"{r['network']:<28}{r['runtime']:<14}{'x'.join(map(str, r['input_size'])):>9}{r['network_latency_ms']:>9.1f}"
+        print(f"{r['network']:<28}{r['runtime']:<18}{'x'.join(map(str, r['input_size'])):>9}{r['network_latency_ms']:>9.1f}"
               f"{r['pipeline_latency_ms']:>9.1f}{r['throughput_images_per_s']:>10.2f}{r['peak_rss_mb_so_far']:>9.0f}")
-    print(f"{ref['network']:<28}{ref['runtime']:<14}{'512x512':>9}{ref.get('network_latency_ms', float('nan')):>9.1f}"
+    print(f"{ref['network']:<28}{ref['runtime']:<18}{'512x512':>9}{ref.get('network_latency_ms', float('nan')):>9.1f}"
           f"{'':>9}{'':>10}{ref['peak_rss_mb_so_far']:>9.0f}")
     print("(latency: median, batch 1; pipeline = preprocessing + network + decoding + 3D; RSS: this process's peak so far)")
     print()
-    print(f"{'end to end on a video':<36}{'frames':>7}{'frames/s':>10}{'net fps':>9}{'peak RSS':>11}")
+    print(f"{'end to end on a video':<46}{'frames':>7}{'frames/s':>10}{'net fps':>9}{'peak RSS':>11}")
     for r in e2e:
-        label = f"{r['network']} / {r['runtime']}"
+        label = f"{r['network']} / {r['runtime']}" + ("" if r["overlap"] else " / sequential")
         if "error" in r:
-            print(f"{label:<36}  FAILED: {r['error']}")
+            print(f"{label:<46}  FAILED: {r['error']}")
         else:
-            print(f"{label:<36}{r['frames']:>7}{r['fps']:>10.2f}{r['network_fps']:>9.2f}{r['peak_rss_mb']:>8.0f} MB")
+            print(f"{label:<46}{r['frames']:>7}{r['fps']:>10.2f}{r['network_fps']:>9.2f}{r['peak_rss_mb']:>8.0f} MB")
     print(f"(predict() on {args.video_frames} generated demo_A frames, 384x224 mp4: decode + preprocessing + network + "
-          "decoding + 3D + writing)")
+          "decoding + 3D + writing; reader/writer threads beside the network unless 'sequential')")
     print()
     if ratio is not None:
         print(f"paper network pipeline ({best['runtime']}) / compiled bare ResNet-50 backbone: {ratio:.2f}x (target <= 1.0)")

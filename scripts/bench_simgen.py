@@ -1,8 +1,10 @@
 """``make bench-simgen``: generator throughput for scene A at 1920x1080 and 512x512.
 
 Prints end-to-end frames/s (with --workers 1 and 2), the split of the time
-per frame (scene building, rendering, labels, camera effects, encoding,
-writing) and the peak resident memory per worker.
+per frame (scene building, rendering, labels, camera effects in the rendering
+thread; encoding and writing in each worker's writer thread, which overlaps
+them with the rendering of the next frame) and the peak resident memory per
+worker.
 
 First, the generator against the renderer's limit at 1920x1080, all in the
 same run (absolute rates move with the machine's load, ratios much less): a
@@ -155,7 +157,8 @@ def main() -> None:
               f"(target >= 0.6)")
     if args.no_table:
         return
-    print(f"{'size':>10} {'workers':>7} {'frames/s':>9} | per frame (ms): scene render labels effects encode write | peak RSS/worker")
+    print(f"{'size':>10} {'workers':>7} {'frames/s':>9} | per frame (ms): scene render labels effects | encode write "
+          f"(writer thread) | peak RSS/worker")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for size in ((1920, 1080), (512, 512)):
@@ -164,10 +167,14 @@ def main() -> None:
                 out = tmp / f"out_{size[0]}_{workers}"
                 r = generate(scene, args.frames, out, seed=0, workers=workers, backend=args.backend, progress=False)
                 t = {k: 1000 * v / max(r.written, 1) for k, v in r.timings.items()}
-                total = sum(t.values())
-                split = " ".join(f"{t[k]:6.0f}" for k in ("scene", "render", "labels", "effects", "encode", "write"))
-                non_render = 100 * (total - t["render"]) / total
-                print(f"{size[0]}x{size[1]:<5} {workers:>7} {r.written / r.seconds:9.2f} | {split}  (non-render {non_render:.1f} %) | {r.peak_rss_mb:.0f} MB")
+                split = " ".join(f"{t[k]:6.0f}" for k in ("scene", "render", "labels", "effects"))
+                written = " ".join(f"{t[k]:6.0f}" for k in ("encode", "write"))
+                # encoding and writing run in each worker's writer thread, beside the rendering of the next frame:
+                # the share that matters is that of the rendering thread's other stages
+                main = sum(t[k] for k in ("scene", "render", "labels", "effects"))
+                non_render = 100 * (main - t["render"]) / main
+                print(f"{size[0]}x{size[1]:<5} {workers:>7} {r.written / r.seconds:9.2f} | {split}  (non-render {non_render:.1f} %) "
+                      f"| {written} | {r.peak_rss_mb:.0f} MB")
 
 
 if __name__ == "__main__":

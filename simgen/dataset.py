@@ -146,28 +146,63 @@ def write_frame(frame, layout: DatasetLayout, masks: bool) -> float:
 
 # ---------------------------------------------------------------------------- workers
 _WORKER: dict = {}
+WRITE_DEPTH = 2  # rendered frames waiting for the writer thread (each 1080p frame holds ~10 MB)
 
 
 def _init_worker(scene_path: str, backend: str, out: str, masks: bool) -> None:
+    from .frame import prepare_noise_bank
     from .render import Renderer, select_backend
 
     select_backend(backend)
     scene = load_scene(scene_path)
     camera = scene.camera_model()
+    w, h = camera.image_size
+    bank = prepare_noise_bank(w * h * 3)  # built in a thread while the renderer starts and draws the first frame
     _WORKER.update(scene=scene, camera=camera, renderer=Renderer(camera.image_size, backend=backend),
-                   layout=DatasetLayout(out), masks=masks)
+                   layout=DatasetLayout(out), masks=masks, noise_bank=bank)
 
 
-def _work(seed: int, index: int) -> dict:
+def _work(seed: int, indices, done=None) -> list[dict]:
+    """Render frames ``indices`` in this thread while a writer thread encodes and writes the previous ones.
+
+    Returns one result per frame written, in order; ``done()`` is called after each (in the writer thread).
+    Every frame rendered is written before this returns, also when rendering a later one raised (that
+    exception then propagates; a frame whose writing failed is incomplete, without its XML).
+    """
+    from centerloc3d.io.overlap import WriteBehind
+
     from .frame import make_frame
 
     w = _WORKER
-    frame = make_frame(w["scene"], w["camera"], seed, index, w["renderer"])
-    t0 = time.perf_counter()
-    encode = write_frame(frame, w["layout"], w["masks"])
-    timings = dict(frame.timings, encode=encode, write=time.perf_counter() - t0 - encode)
-    return {"index": index, "timings": timings, "objects": len(frame.annotation.objects),
-            "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+    results = []
+
+    def write(frame) -> None:
+        t0 = time.perf_counter()
+        encode = write_frame(frame, w["layout"], w["masks"])
+        timings = dict(frame.timings, encode=encode, write=time.perf_counter() - t0 - encode)
+        results.append({"index": frame.index, "timings": timings, "objects": len(frame.annotation.objects),
+                        "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0})
+        if done is not None:
+            done()
+
+    sink = WriteBehind(write, depth=WRITE_DEPTH, name="simgen-write")
+    try:
+        for i in indices:
+            sink.submit(make_frame(w["scene"], w["camera"], seed, i, w["renderer"]))
+    except BaseException:
+        try:
+            sink.close()
+        except Exception:  # the rendering's exception is the one to report
+            pass
+        raise
+    sink.close()
+    return results
+
+
+def chunks(todo: list[int], workers: int) -> list[list[int]]:
+    """``todo`` cut into consecutive runs for the worker processes: about 4 per worker, at most 8 frames each."""
+    size = max(1, min(8, -(-len(todo) // (4 * workers))))
+    return [todo[i:i + size] for i in range(0, len(todo), size)]
 
 
 def frames_to_do(scene: SceneConfig, layout: DatasetLayout, indices) -> tuple[list[int], int]:
@@ -196,19 +231,17 @@ def generate(scene_path, num: int, out, seed: int = 0, workers: int = 1, shard=(
     if workers == 1:
         _init_worker(str(scene_path), backend, str(out), masks)
         try:
-            for i in todo:
-                results.append(_work(seed, i))
-                bar.update(1)
+            results = _work(seed, todo, done=lambda: bar.update(1))
         finally:
             _WORKER["renderer"].close()
             _WORKER.clear()
     else:
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_init_worker,
                                  initargs=(str(scene_path), backend, str(out), masks)) as pool:
-            futures = [pool.submit(_work, seed, i) for i in todo]
+            futures = [pool.submit(_work, seed, chunk) for chunk in chunks(todo, workers)]
             for fut in as_completed(futures):
-                results.append(fut.result())
-                bar.update(1)
+                results.extend(fut.result())
+                bar.update(len(results) - bar.n)
     bar.close()
     seconds = time.perf_counter() - t0
     update_manifest(scene, out, seed)

@@ -12,6 +12,7 @@ in both modes.
 """
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -39,6 +40,7 @@ class Frame:
     annotation: Annotation
     instances: np.ndarray
     timings: dict = field(default_factory=dict)
+    index: int | None = None  # the frame's index in (scene, seed)
 
 
 def frame_streams(seed: int, index: int) -> dict[str, np.random.Generator]:
@@ -103,17 +105,30 @@ _NOISE_SLACK = 1 << 16
 _NOISE_ZERO, _NOISE_UNIT = 128, 16  # bank value = 128 + 16 z for a standard normal z, clipped to 0..255 (+- 8 sigma)
 
 
+_NOISE_LOCK = threading.Lock()
+
+
 def noise_bank(size: int) -> np.ndarray:
     """A fixed bank of ``size + 65536`` standard normal values as uint8 ``128 + 16 z`` (made once per process)."""
-    if size not in _NOISE_BANK:
-        g = np.random.default_rng(20221130)
-        _NOISE_BANK.clear()
-        z = g.standard_normal(size + _NOISE_SLACK, dtype=np.float32)
-        z *= _NOISE_UNIT  # in place: a 1080p bank is 6 M values
-        z += _NOISE_ZERO + 0.5
-        np.clip(z, 0.0, 255.5, out=z)
-        _NOISE_BANK[size] = z.astype(np.uint8)  # truncation of x + 0.5: rounding
-    return _NOISE_BANK[size]
+    with _NOISE_LOCK:  # one build, also when prepare_noise_bank's thread is still at it
+        if size not in _NOISE_BANK:
+            g = np.random.default_rng(20221130)
+            _NOISE_BANK.clear()
+            z = g.standard_normal(size + _NOISE_SLACK, dtype=np.float32)
+            z *= _NOISE_UNIT  # in place: a 1080p bank is 6 M values
+            z += _NOISE_ZERO + 0.5
+            np.clip(z, 0.0, 255.5, out=z)
+            _NOISE_BANK[size] = z.astype(np.uint8)  # truncation of x + 0.5: rounding
+        return _NOISE_BANK[size]
+
+
+def prepare_noise_bank(size: int) -> threading.Thread:
+    """Start building :func:`noise_bank` ``(size)`` in a background thread (NumPy releases the GIL while it
+    fills and converts the arrays): a worker's start-up overlaps it with creating the renderer and drawing
+    the first frame. The bank is the same as one built in place."""
+    thread = threading.Thread(target=noise_bank, args=(int(size),), name="simgen-noise-bank", daemon=True)
+    thread.start()
+    return thread
 
 
 _SCRATCH: dict = {}
@@ -206,5 +221,5 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     annotation = Annotation(filename=f"JPEGImages/{iid}.jpg", calibfile=f"Calib/{scene.name}.xml",
                             size=(w, h, 3), objects=labels)
     return Frame(image_id=iid, image=image, jpeg_quality=quality, annotation=annotation,
-                 instances=out.instances.astype(np.uint16),
+                 instances=out.instances.astype(np.uint16), index=int(index),
                  timings={"scene": t1 - t0, "render": t2 - t1, "labels": t3 - t2, "effects": t4 - t3})

@@ -24,8 +24,11 @@ def add_parser(sub) -> None:
     p.add_argument("--runtime", choices=("torch", "onnxruntime"), default="torch",
                    help="network runtime (default torch; onnxruntime: CPU, the same preprocessing and decoding)")
     p.add_argument("--onnx", default=None, metavar="MODEL.onnx",
-                   help="with --runtime onnxruntime: a model written by 'centerloc3d export' of this checkpoint "
-                        "(default: export the checkpoint into a cache file next to it)")
+                   help="with --runtime onnxruntime: a model written by 'centerloc3d export' of this checkpoint, "
+                        "float32 or INT8 (export --int8) (default: export the checkpoint into a cache file next to it)")
+    p.add_argument("--sequential", action="store_true",
+                   help="one stage after the other in one thread (default: the next frames are decoded and the "
+                        "outputs drawn and written in two helper threads while the network runs; the same files)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -58,6 +61,7 @@ def run(args) -> int:
     result = predict(args.checkpoint, args.input, args.out, **camera_kwargs(args), batch=args.batch,
                      stride=args.stride, max_frames=args.max_frames, video_out=not args.no_video,
                      progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device,
-                     brno_json=args.brno_json, runtime=args.runtime, onnx=args.onnx)
+                     brno_json=args.brno_json, runtime=args.runtime, onnx=args.onnx,
+                     overlap=not args.sequential)
     print(result.summary())
     return 130 if result.interrupted else 0

@@ -61,11 +61,14 @@ class Predictor:
 
     @classmethod
     def from_checkpoint(cls, checkpoint, device="cpu", runtime: str = "torch", onnx=None, dynamic_batch: bool = False,
-                        **overrides) -> "Predictor":
+                        spin: bool = False, threads: int | None = None, **overrides) -> "Predictor":
         """The Predictor of a checkpoint with its data and eval settings.
 
-        ``runtime``: ``'torch'`` or ``'onnxruntime'`` (CPU; ``onnx``: an exported model of this checkpoint, or None to
-        export it into a cache file next to the checkpoint, ``dynamic_batch`` for batches of any size).
+        ``runtime``: ``'torch'`` or ``'onnxruntime'`` (CPU; ``onnx``: an exported model of this checkpoint, float32
+        or INT8 (``centerloc3d export --int8``), or None to export it into a cache file next to the checkpoint,
+        ``dynamic_batch`` for batches of any size; ``threads``: its intra-op threads (None: one per core); ``spin``:
+        whether they spin between calls, see :class:`~centerloc3d.engine.onnx_export.OnnxRuntimeRunner`: off by
+        default, spinning they slow the Predictor's own preprocessing and decoding (torch) down, measured 2-20x).
         """
         from .onnx_export import check_runtime
 
@@ -83,9 +86,9 @@ class Predictor:
             from .onnx_export import OnnxRuntimeRunner, cached_export
 
             if onnx is None:
-                runner = OnnxRuntimeRunner(cached_export(checkpoint, model, kw["input_size"], dynamic_batch))
+                runner = OnnxRuntimeRunner(cached_export(checkpoint, model, kw["input_size"], dynamic_batch), threads, spin)
             else:
-                runner = OnnxRuntimeRunner(onnx)
+                runner = OnnxRuntimeRunner(onnx, threads, spin)
                 sha = runner.metadata.get("centerloc3d.checkpoint_sha256")
                 if sha is not None and sha != file_digest(checkpoint):
                     raise ValueError(f"--onnx {onnx}: exported from another checkpoint than {checkpoint} "

@@ -144,7 +144,11 @@ class OnnxRuntimeRunner:
 
     device = torch.device("cpu")
 
-    def __init__(self, path, threads: int | None = None):
+    def __init__(self, path, threads: int | None = None, spin: bool = True):
+        """``threads``: onnxruntime's intra-op threads (None: its default, one per core); ``spin=False``: its
+        threads sleep as soon as a call is done instead of spinning for the next one (onnxruntime's default),
+        which leaves the cores to other threads of the process between calls (e.g. :func:`predict`'s reader
+        and writer threads). Neither changes the results."""
         import onnxruntime as ort
 
         path = Path(path)
@@ -153,6 +157,8 @@ class OnnxRuntimeRunner:
         opts = ort.SessionOptions()
         if threads:
             opts.intra_op_num_threads = int(threads)
+        if not spin:
+            opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
             self.session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own exception types

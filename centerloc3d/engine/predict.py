@@ -35,6 +35,7 @@ from typing import Iterator
 import numpy as np
 
 from ..io.files import DataFormatError, atomic_path, write_bytes_atomic
+from ..io.overlap import ReadAhead, WriteBehind
 
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp")
 VIDEO_EXTS = (".mp4", ".avi", ".mkv", ".mov")
@@ -478,9 +479,9 @@ class _Tally:
     batch_times: list = field(default_factory=list)
 
 
-def _run_batch(predictor, pending: list, writers: list[OutputWriter], tally: _Tally, bar, select=None) -> None:
+def _run_batch(predictor, pending: list, emit, tally: _Tally, select=None) -> None:
     """Run the network on ``pending`` ``(frame, camera, calib name)`` triples, hand each result (kept by
-    ``select(det, camera, frame) -> det`` when given) to every writer, clear it."""
+    ``select(det, camera, frame) -> det`` when given) to ``emit('frame', frame, camera, calib name, det)``, clear it."""
     if not pending:
         return
     dets = predictor([f.image for f, _, _ in pending], [cam.P for _, cam, _ in pending])
@@ -489,16 +490,34 @@ def _run_batch(predictor, pending: list, writers: list[OutputWriter], tally: _Ta
     for (frame, cam, calib_name), det in zip(pending, dets):
         if select is not None:
             det = select(det, cam, frame)
-        for writer in writers:
-            writer.frame(frame, cam, calib_name, det)
-        tally.frames += 1
-        tally.detections += len(det)
-        bar.update(1)
-        bar.set_postfix(det=tally.detections, refresh=False)
+        emit("frame", frame, cam, calib_name, det)
     pending.clear()
 
 
-def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str = "torch", onnx=None, batch: int = 1):
+class _Deliver:
+    """The output side of :func:`predict`: ``('camera', cam, name)`` and ``('frame', frame, cam, name, det)`` events
+    handed to every writer in order, counted in the tally and on the progress bar (in the writer thread when the
+    stages overlap)."""
+
+    def __init__(self, writers: list[OutputWriter], tally: _Tally, bar):
+        self.writers, self.tally, self.bar = writers, tally, bar
+
+    def __call__(self, kind: str, *args) -> None:
+        if kind == "camera":
+            for writer in self.writers:
+                writer.camera(*args)
+            return
+        frame, cam, calib_name, det = args
+        for writer in self.writers:
+            writer.frame(frame, cam, calib_name, det)
+        self.tally.frames += 1
+        self.tally.detections += len(det)
+        self.bar.update(1)
+        self.bar.set_postfix(det=self.tally.detections, refresh=False)
+
+
+def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str = "torch", onnx=None, batch: int = 1,
+                    spin: bool = True):
     """The :class:`~centerloc3d.engine.inference.Predictor` of ``checkpoint`` (device default: CUDA when present, else CPU;
     ``runtime='onnxruntime'``: the CPU, the ``onnx`` file or the checkpoint exported into a cache file, dynamic batch when ``batch > 1``)."""
     import torch
@@ -507,7 +526,7 @@ def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str =
 
     if runtime == "onnxruntime":
         return Predictor.from_checkpoint(checkpoint, device=device, runtime=runtime, onnx=onnx, dynamic_batch=batch > 1,
-                                         K=K, score_threshold=score_threshold)
+                                         spin=spin, K=K, score_threshold=score_threshold)
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
     return Predictor.from_checkpoint(checkpoint, device=dev, runtime=runtime, K=K, score_threshold=score_threshold)
 
@@ -523,7 +542,7 @@ def _check_positive(name: str, value, allow_none: bool = False) -> None:
 def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int = 1, stride: int = 1,
             max_frames: int | None = None, video_out: bool = True, progress: bool = True,
             score_threshold: float | None = None, K: int | None = None, device=None, brno_json=None,
-            runtime: str = "torch", onnx=None, ground=None, select=None) -> PredictResult:
+            runtime: str = "torch", onnx=None, ground=None, select=None, overlap: bool = True) -> PredictResult:
     """Run a checkpoint over an image, a folder of images or a video and write the results under ``out_dir``.
 
     Args:
@@ -544,12 +563,19 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
         brno_json: for a video, also write this BrnoCompSpeed system output file
             (:class:`BrnoSystemWriter`: the camera, every detection as its own one-frame car; untracked).
         runtime: ``'torch'`` or ``'onnxruntime'`` (CPU); the same resize, crop, normalisation and decoding for both.
-        onnx: for ``runtime='onnxruntime'``, a model written by ``centerloc3d export`` of this checkpoint; None:
+        onnx: for ``runtime='onnxruntime'``, a model written by ``centerloc3d export`` of this checkpoint, float32
+            or INT8 (``export --int8``); None:
             the checkpoint is exported into a cache file next to it (keyed by its hash, input size, batch mode).
         ground: with a KITTI calib only: its ground plane, a Rope3D ``denorm`` file (path) or the camera
             height in metres (a number: the level plane ``y = H``).
         select: ``select(detections, camera, frame) -> detections``: which detections every writer gets
             (e.g. :class:`~centerloc3d.engine.pseudo_label.PseudoLabelChecks`); None keeps them all.
+        overlap: run the stages in three threads: reading and decoding the next frames (:class:`ReadAhead`),
+            the network (this thread), drawing, encoding and writing the outputs (:class:`WriteBehind`); the
+            same files as ``overlap=False`` (one thread, one stage after the other), in the same order. On the
+            2-core CPU measured it gained 0-45 % frames/s in most runs (most while another job shared the CPU)
+            and lost up to 18 % in some (the writers' work is mostly Python, which holds the GIL, and the
+            network's threads already take both cores; README).
 
     Returns:
         A :class:`PredictResult`; ``result.summary()`` is the one-line report.
@@ -593,13 +619,17 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             raise ValueError(f"{input_path}: --brno-json needs a video (BrnoCompSpeed counts time in video frames), got a {source.kind}")
         calibration_from_camera(first_camera)  # a camera the BrnoCompSpeed form cannot hold fails here, before anything is written
     frames = itertools.chain([first], frames)
-    predictor = _load_predictor(checkpoint, device, K, score_threshold, runtime, onnx, int(batch))  # a bad checkpoint fails here, before anything is written
+    # onnxruntime's threads sleep between frames (spin=False): spinning, they take the cores the preprocessing, the
+    # decoding and the reader and writer threads need (measured: more frames/s with and without overlap)
+    predictor = _load_predictor(checkpoint, device, K, score_threshold, runtime, onnx, int(batch), spin=False)  # a bad checkpoint fails here, before anything is written
     tally = _Tally()
     written_calibs: set[str] = set()
     interrupted = False
     pending: list = []
     bar = tqdm(total=source.total, unit="frame", desc="predict", dynamic_ncols=True,
                disable=not progress or source.kind == "image")
+    depth = max(2, 2 * int(batch))
+    reader = ReadAhead(frames, depth=depth, name="predict-read") if overlap else None
     try:
         with ExitStack() as stack:
             video_fps = max((source.fps or 25.0) / stride, 1.0) if as_video else None
@@ -608,22 +638,36 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             writers = [SvldWriter(out), JsonlWriter(stack, out / "detections.jsonl"), pictures, BevWriter(out / "bev.png")]
             if brno_json is not None:
                 writers.append(BrnoSystemWriter(Path(brno_json)))
+            deliver = _Deliver(writers, tally, bar)
+            sink = WriteBehind(deliver, depth=depth, name="predict-write") if overlap else None
+            emit = sink.submit if overlap else deliver
             try:
-                for frame in frames:
-                    h, w = frame.image.shape[:2]
-                    cam, calib_name = cameras.get((w, h), frame.name)
-                    if calib_name not in written_calibs:
-                        for writer in writers:
-                            writer.camera(cam, calib_name)
-                        written_calibs.add(calib_name)
-                    pending.append((frame, cam, calib_name))
-                    if len(pending) >= batch:
-                        _run_batch(predictor, pending, writers, tally, bar, select)
-                _run_batch(predictor, pending, writers, tally, bar, select)
-            except KeyboardInterrupt:  # Ctrl-C on a long video: keep (and close properly) what is done
-                interrupted = True
-                pending.clear()
+                try:
+                    for frame in (reader if overlap else frames):
+                        h, w = frame.image.shape[:2]
+                        cam, calib_name = cameras.get((w, h), frame.name)
+                        if calib_name not in written_calibs:
+                            emit("camera", cam, calib_name)
+                            written_calibs.add(calib_name)
+                        pending.append((frame, cam, calib_name))
+                        if len(pending) >= batch:
+                            _run_batch(predictor, pending, emit, tally, select)
+                    _run_batch(predictor, pending, emit, tally, select)
+                except KeyboardInterrupt:  # Ctrl-C on a long video: keep (and close properly) what is done
+                    interrupted = True
+                    pending.clear()
+                if sink is not None:
+                    sink.close()  # every frame handed over is written, then the files are closed
+            except BaseException:
+                if sink is not None:  # after an error: the frames not written yet are dropped, the error propagates
+                    try:
+                        sink.close(cancel=True)
+                    except BaseException:
+                        pass
+                raise
     finally:
+        if reader is not None:
+            reader.close()
         bar.close()
     for writer in writers:
         writer.finish(f"{tally.frames} frames, {tally.detections} detections ({Path(input_path).name})")

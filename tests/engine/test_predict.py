@@ -251,3 +251,61 @@ def test_brno_json_needs_a_video_and_a_camera_it_can_hold(trained, tmp_path):
     with pytest.raises(ValueError, match="vp2 is at infinity"):
         predict(trained.ckpt, video, tmp_path / "o", calib=flat, progress=False, brno_json=tmp_path / "s.json")
     assert not (tmp_path / "o").exists() and not (tmp_path / "s.json").exists()
+
+
+def output_files(root: Path) -> dict:
+    """Relative path -> bytes of every file under ``root``."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("batch, video_out", [(1, True), (3, False)])
+def test_overlapped_stages_write_the_sequential_files(trained, tmp_path, batch, video_out):
+    """Reader and writer threads (the default) against one thread, one stage after the other: the same bytes in every
+    file (detections.jsonl, XML, JPEGImages, Calib, vis/ or the annotated video, bev.png), all frames, in order."""
+    from centerloc3d.engine.predict import predict
+
+    video = make_video(tmp_path / "clip.avi", trained.images, n=7)
+    outs = {}
+    for overlap in (False, True):
+        out = tmp_path / f"out_{overlap}"
+        r = predict(trained.ckpt, video, out, calib=trained.calib, batch=batch, video_out=video_out, progress=False,
+                    score_threshold=0.0, K=5, overlap=overlap)
+        assert r.frames == 7 and r.detections == 35 and len(r.batch_times) == -(-7 // batch)
+        outs[overlap] = output_files(out)
+    assert outs[True].keys() == outs[False].keys()
+    assert [k for k in outs[True] if outs[True][k] != outs[False][k]] == []
+    frames = [json.loads(line)["frame"] for line in outs[True]["detections.jsonl"].decode().splitlines()]
+    assert frames == [f"clip_{i:06d}" for i in range(7) for _ in range(5)]
+
+
+def test_overlapped_writer_error_reaches_the_caller_and_nothing_is_half_done(trained, tmp_path):
+    """A writer that fails in the writer thread (here: JPEGImages is a file) raises in the caller, as without threads;
+    no annotated video or JSON lines file is left behind."""
+    from centerloc3d.engine.predict import predict
+
+    video = make_video(tmp_path / "clip.avi", trained.images, n=6)
+    errors = {}
+    for overlap in (False, True):
+        out = tmp_path / f"out_{overlap}"
+        out.mkdir()
+        (out / "JPEGImages").write_text("in the way")
+        with pytest.raises(OSError) as info:
+            predict(trained.ckpt, video, out, calib=trained.calib, progress=False, score_threshold=0.0, K=5,
+                    overlap=overlap)
+        errors[overlap] = type(info.value)
+        assert not (out / "detections.jsonl").exists() and not list(out.glob("annotated.*"))
+        assert not list(out.glob(".annotated*"))
+    assert errors[True] is errors[False]
+
+
+def test_cli_sequential_flag_gives_the_same_detections(trained, tmp_path):
+    video = make_video(tmp_path / "clip.avi", trained.images, n=3)
+    jsonl = []
+    for flags in ((), ("--sequential",)):
+        out = tmp_path / f"out{len(flags)}"
+        r = cli("predict", "--checkpoint", trained.ckpt, "--calib", trained.calib, video, "--out", out, "--quiet",
+                "--score-threshold", 0, "--K", 5, *flags)
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.startswith("predicted 3 frames (video), 15 detections")
+        jsonl.append((out / "detections.jsonl").read_bytes())
+    assert jsonl[0] == jsonl[1]

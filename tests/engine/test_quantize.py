@@ -156,3 +156,34 @@ def test_int8_export_errors_name_the_option(quantised, tmp_path):
     assert r.returncode == 2 and "--calib-data" in r.stderr and "Traceback" not in r.stderr and not out.exists()
     with pytest.raises(ValueError, match="--calib-frames"):
         calibration_inputs(quantised.calib, quantised.ckpt, (64, 64), frames=0)
+
+
+def test_predict_runs_the_int8_model_on_a_video_and_threads_change_no_byte(quantised, tmp_path):
+    """``predict --runtime onnxruntime --onnx model_int8.onnx`` on a video: the INT8 graph's detections, the same
+    files with the stages overlapped (the default) and one after the other (--sequential)."""
+    video = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (480, 270))
+    for i in range(5):
+        writer.write(cv2.imread(str(quantised.images[i % len(quantised.images)])))
+    writer.release()
+    outs = []
+    for flags in ((), ("--sequential",)):
+        out = tmp_path / f"out{len(flags)}"
+        r = cli("predict", "--checkpoint", quantised.ckpt, "--scene", quantised.scene, video, "--out", out,
+                "--runtime", "onnxruntime", "--onnx", quantised.int8, "--score-threshold", 0, "--K", 5, "--quiet", *flags)
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.startswith("predicted 5 frames (video), 25 detections")
+        outs.append({str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()})
+    assert outs[0].keys() == outs[1].keys() and [k for k in outs[0] if outs[0][k] != outs[1][k]] == []
+    # the detections are the INT8 model's: its heads through the Predictor
+    pred = Predictor.from_checkpoint(quantised.ckpt, runtime="onnxruntime", onnx=quantised.int8, K=5, score_threshold=0.0)
+    image = np.ascontiguousarray(cv2.VideoCapture(str(video)).read()[1][..., ::-1])
+    det = pred([image], [read_scene_camera(quantised.scene).P])[0]
+    first = [json.loads(line) for line in outs[0]["detections.jsonl"].decode().splitlines()][:5]
+    np.testing.assert_allclose([r["score"] for r in first], det.score, rtol=1e-6)
+
+
+def read_scene_camera(scene):
+    from centerloc3d.scene import load_scene
+
+    return load_scene(scene).camera_model()

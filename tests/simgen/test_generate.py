@@ -153,3 +153,44 @@ def test_osmesa_backend_renders_the_same_masks_and_visibility(tmp_path, small_sc
         assert abs(float(oa.extra["visibility"]) - float(ob.extra["visibility"])) < 0.02
     ma, mb = (cv2.imread(str(d / "Masks" / "small_000000.png"), cv2.IMREAD_UNCHANGED) for d in (egl, osm))
     assert (ma != mb).mean() < 0.002  # the two rasterisers agree on all but a few edge pixels
+
+
+def test_a_failed_write_stops_the_run_and_the_rerun_completes_the_same_dataset(tmp_path, small_scene):
+    """Frames are written in a thread beside the rendering: a write that fails (here the mask's name is taken by a
+    folder) raises in generate(); the frames before it are complete, it and the later ones are not; once the cause
+    is gone the same command resumes to the uninterrupted run's bytes."""
+    ref = tmp_path / "ref"
+    generate(small_scene, 6, ref, seed=5, masks=True, progress=False)
+    out = tmp_path / "out"
+    blocker = out / "Masks" / "small_000002.png"
+    (blocker / "x").mkdir(parents=True)
+    with pytest.raises(OSError):
+        generate(small_scene, 6, out, seed=5, masks=True, progress=False)
+    assert sorted(p.stem for p in complete_annotations(out)) == ["small_000000", "small_000001"]
+    (blocker / "x").rmdir()
+    blocker.rmdir()
+    report = generate(small_scene, 6, out, seed=5, masks=True, progress=False)
+    assert report.skipped == 2 and report.written == 4
+    assert files(out) == files(ref)
+
+
+def test_chunks_cover_the_frames_in_order():
+    from simgen.dataset import chunks
+
+    for n, workers in ((0, 2), (1, 2), (7, 2), (100, 2), (1000, 4)):
+        todo = list(range(3, 3 + n))
+        parts = chunks(todo, workers)
+        assert [i for part in parts for i in part] == todo
+        assert all(1 <= len(part) <= 8 for part in parts)
+
+
+def test_noise_bank_built_in_a_thread_is_the_one_built_in_place():
+    from simgen import frame as fr
+
+    size = 3 * 7 * 11
+    fr._NOISE_BANK.clear()
+    in_place = fr.noise_bank(size).copy()
+    fr._NOISE_BANK.clear()
+    fr.prepare_noise_bank(size).join()
+    assert fr._NOISE_BANK[size].tobytes() == in_place.tobytes()
+    assert fr.noise_bank(size) is fr._NOISE_BANK[size]  # built once
