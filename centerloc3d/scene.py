@@ -98,6 +98,10 @@ class RoadSection:
         hi = max(c.offset + c.lanes * self.lane_width for c in self.carriageways)
         return lo, hi
 
+    def carriageway_at(self, x: float) -> "Carriageway":
+        """The carriageway whose centre line is nearest to world ``x`` (m across the road)."""
+        return min(self.carriageways, key=lambda c: abs(x - (c.offset + 0.5 * c.lanes * self.lane_width)))
+
     def lane_centers(self) -> list[tuple[float, int]]:
         """``(x_centre, direction)`` of every lane, direction +1 away (+y), -1 toward."""
         out = []

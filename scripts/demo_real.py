@@ -132,8 +132,13 @@ def side_by_side(top: Path, bottom: Path, out: Path, width: int = 960) -> None:
     cv2.imwrite(str(out), np.concatenate(rows, 0), [cv2.IMWRITE_JPEG_QUALITY, 85])
 
 
+def official_calibration() -> Path:
+    """The official calibration XML of scene A's camera (the labelled SVLD-3D frame's)."""
+    return next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))))
+
+
 def real_predictions(bindir: Path, checkpoint: Path, out: Path) -> None:
-    calib = next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))))
+    calib = official_calibration()
     folder = OUT / "real_input"
     folder.mkdir(exist_ok=True)
     for f in real_frames():
@@ -155,7 +160,7 @@ def real_2d_report(predictions: Path, iou: float = 0.5) -> dict:
     from centerloc3d.scene import load_scene
 
     road = load_scene(SCENE).road
-    camera = read_calibration(next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml")))), (1920, 1080))
+    camera = read_calibration(official_calibration(), (1920, 1080))
     out = {"frames": {}, "vehicles": 0, "found": 0, "false_positives": 0,
            "by_direction": {d: {"vehicles": 0, "found": 0} for d in ("toward", "away")}}
     for frame, boxes in read_hand_boxes(BOXES_2D).items():
@@ -171,9 +176,9 @@ def real_2d_report(predictions: Path, iou: float = 0.5) -> dict:
         v = np.asarray(boxes["vehicles"], dtype=np.float64).reshape(-1, 4)
         ground_x = camera.backproject(np.stack([(v[:, 0] + v[:, 2]) / 2, v[:, 3]], 1), 0.0)[:, 0]
         for k, x in enumerate(ground_x):
-            c = min(road.carriageways, key=lambda c: abs(x - (c.offset + 0.5 * c.lanes * road.lane_width)))
-            out["by_direction"][c.direction]["vehicles"] += 1
-            out["by_direction"][c.direction]["found"] += int(k in m["found_index"])
+            direction = road.carriageway_at(x).direction
+            out["by_direction"][direction]["vehicles"] += 1
+            out["by_direction"][direction]["found"] += int(k in m["found_index"])
     return out
 
 
@@ -194,10 +199,9 @@ def labelled_by_direction(predictions: Path, gt_root: Path, along: float = 120.0
                 if float(o.extra.get("score", 0)) >= PREDICT_THRESHOLD]
         best = iou2d(xywh(gt), xywh(dets)).max(1) if gt and dets else np.zeros(len(gt))
         for o, b in zip(gt, best):
-            x = o.vertex3d.mean(0)[0]
-            c = min(road.carriageways, key=lambda c: abs(x - (c.offset + 0.5 * c.lanes * road.lane_width)))
-            out[c.direction]["vehicles"] += 1
-            out[c.direction]["found"] += int(b >= iou)
+            direction = road.carriageway_at(o.vertex3d.mean(0)[0]).direction
+            out[direction]["vehicles"] += 1
+            out[direction]["found"] += int(b >= iou)
     return out
 
 
@@ -296,7 +300,7 @@ def main(argv=None) -> int:
     sh(bindir / "centerloc3d", "train", "--config", train_config("round0", None, args.cpu_bf16, args.override), "--out", round0, *resume)
     best = round0 / "best.pt"
     t_train = time.time()
-    calib = next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))))
+    calib = official_calibration()
     if args.lift_frames:
         print("== 5. round 1: synthetic + real frames with our hand-drawn boxes lifted to 3D (centerloc3d data lift)",
               flush=True)

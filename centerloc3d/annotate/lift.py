@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import box_2d, box_vertices, project_points
+from ..geometry import box_2d, box_vertices, perspective_from_center, project_points
 
 
 # weights of the rectangle's (x1, y1, x2, y2) residuals: the top edge counts less, since a box's top corners stand
@@ -106,7 +106,7 @@ def lift_frame(camera, vehicles, types) -> list:
         centre, dims, rms = lift_rectangle(camera, rect, dims, length_range)
         v3 = box_vertices(centre, dims, 0.0)
         v2 = project_points(camera.P, v3)
-        perspective = str(np.where(centre[0] >= 0, "right", "left"))
+        perspective = str(perspective_from_center(centre))
         label = ObjectLabel(type=name, bbox2d=box_2d(v2, camera.image_size), vertex2d=v2, dims=dims,
                             perspective=perspective, base_point=v2[1].copy(), vertex3d=v3,
                             centroid2d=projected_center(camera.P, v3), extra={"lift_rms": f"{rms:.2f}"})

@@ -60,15 +60,12 @@ class Segments:
 
 def detect_marking_segments(image: np.ndarray, mask: np.ndarray | None = None, *, tophat_px: int = 21,
                             threshold: float = 35.0, min_length_px: float = 12.0, min_elongation: float = 4.0,
-                            min_area_px: int = 15, whole_blobs: bool = False,
-                            half_max: bool = True) -> Segments:
+                            min_area_px: int = 15) -> Segments:
     """Bright elongated blobs of ``image`` (``(H, W)`` grey or ``(H, W, 3)`` BGR uint8) inside ``mask`` (``(H, W)`` bool).
 
-    With ``whole_blobs`` a blob is found in the whole image and kept when half of it or more lies
-    inside the mask, so that a dash crossing the mask's edge keeps its length; otherwise the blobs are cut at
-    the mask's edge (the default; flagged ``clipped``, as are blobs touching the image's edge).
-    With ``half_max`` (default) a blob's segment spans its pixels of at least half its own contrast (the 90th
-    percentile of its top-hat values): the fixed threshold makes blurred blobs longer than they are.
+    Blobs are cut at the mask's edge and flagged ``clipped`` there (as are blobs touching the image's edge).
+    A blob's segment spans its pixels of at least half its own contrast (the 90th percentile of its top-hat
+    values): the fixed threshold makes blurred blobs longer than they are.
     """
     img = np.asarray(image)
     if img.ndim == 3:
@@ -81,9 +78,8 @@ def detect_marking_segments(image: np.ndarray, mask: np.ndarray | None = None, *
         if mask.shape != img.shape:
             raise ValueError(f"detect_marking_segments: mask shape {mask.shape} differs from the image's {img.shape}")
         mask = mask.astype(bool)
-        if not whole_blobs:
-            bw &= mask
-    inside = np.ones(img.shape, np.uint8) if mask is None or whole_blobs else mask.astype(np.uint8)
+        bw &= mask
+    inside = np.ones(img.shape, np.uint8) if mask is None else mask.astype(np.uint8)
     inside[[0, -1], :] = 0
     inside[:, [0, -1]] = 0
     edge = cv2.erode(inside, np.ones((5, 5), np.uint8)) == 0  # within 2 px of the mask's (or the image's) edge
@@ -94,17 +90,14 @@ def detect_marking_segments(image: np.ndarray, mask: np.ndarray | None = None, *
         if area < min_area_px:
             continue
         ys, xs = np.nonzero(labels[y:y + h, x:x + w] == i)
-        if mask is not None and whole_blobs and mask[ys + y, xs + x].mean() < 0.5:
-            continue
         pts = np.column_stack([xs + x, ys + y]).astype(np.float64)
         c = pts.mean(axis=0)
         _, s, vt = np.linalg.svd(pts - c, full_matrices=False)
         proj = (pts - c) @ vt[0]
-        if half_max:  # the blob's extent at half its own contrast: a blurred end is at the true end there
-            v = top[ys + y, xs + x].astype(np.float64)
-            keep = v >= 0.5 * np.percentile(v, 90)
-            if keep.sum() >= 3:
-                proj = proj[keep]
+        v = top[ys + y, xs + x].astype(np.float64)  # the blob's extent at half its own contrast: a blurred
+        keep = v >= 0.5 * np.percentile(v, 90)  # end is at the true end there
+        if keep.sum() >= 3:
+            proj = proj[keep]
         length = float(proj.max() - proj.min())
         width = float(4.0 * s[1] / math.sqrt(len(pts))) if len(s) > 1 else 0.0
         if length < min_length_px or length < min_elongation * max(width, 1.0):

@@ -516,8 +516,7 @@ class _Deliver:
         self.bar.set_postfix(det=self.tally.detections, refresh=False)
 
 
-def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str = "torch", onnx=None, batch: int = 1,
-                    spin: bool = True):
+def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str = "torch", onnx=None, batch: int = 1):
     """The :class:`~centerloc3d.engine.inference.Predictor` of ``checkpoint`` (device default: CUDA when present, else CPU;
     ``runtime='onnxruntime'``: the CPU, the ``onnx`` file or the checkpoint exported into a cache file, dynamic batch when ``batch > 1``)."""
     import torch
@@ -526,7 +525,7 @@ def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str =
 
     if runtime == "onnxruntime":
         return Predictor.from_checkpoint(checkpoint, device=device, runtime=runtime, onnx=onnx, dynamic_batch=batch > 1,
-                                         spin=spin, K=K, score_threshold=score_threshold)
+                                         K=K, score_threshold=score_threshold)
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
     return Predictor.from_checkpoint(checkpoint, device=dev, runtime=runtime, K=K, score_threshold=score_threshold)
 
@@ -619,9 +618,9 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             raise ValueError(f"{input_path}: --brno-json needs a video (BrnoCompSpeed counts time in video frames), got a {source.kind}")
         calibration_from_camera(first_camera)  # a camera the BrnoCompSpeed form cannot hold fails here, before anything is written
     frames = itertools.chain([first], frames)
-    # onnxruntime's threads sleep between frames (spin=False): spinning, they take the cores the preprocessing, the
-    # decoding and the reader and writer threads need (measured: more frames/s with and without overlap)
-    predictor = _load_predictor(checkpoint, device, K, score_threshold, runtime, onnx, int(batch), spin=False)  # a bad checkpoint fails here, before anything is written
+    # onnxruntime's threads sleep between frames (the Predictor's default spin=False): spinning, they take the cores
+    # the preprocessing, the decoding and the reader and writer threads need
+    predictor = _load_predictor(checkpoint, device, K, score_threshold, runtime, onnx, int(batch))  # a bad checkpoint fails here, before anything is written
     tally = _Tally()
     written_calibs: set[str] = set()
     interrupted = False

@@ -120,3 +120,14 @@ road:
 """)
     cam = load_scene(path).camera_model()
     assert cam.focal == pytest.approx(2878.13134765625) and cam.height == pytest.approx(10.11908203125)
+
+
+def test_carriageway_at_picks_the_nearest_centre_line():
+    """A_real's road by hand: toward 3.24 + 3 x 3.48 (centre 8.46 m), away 18.75 + 2 x 3.48 (centre 22.23 m);
+    halfway between the centre lines is 15.345 m."""
+    from centerloc3d.scene import Carriageway, RoadSection
+
+    road = RoadSection(carriageways=(Carriageway(3, "toward", 3.24), Carriageway(2, "away", 18.75)), lane_width=3.48)
+    for x, direction in ((0.0, "toward"), (8.46, "toward"), (15.34, "toward"), (15.35, "away"), (22.23, "away"),
+                         (40.0, "away")):
+        assert road.carriageway_at(x).direction == direction, x
