@@ -60,11 +60,18 @@ class RegionSection:
 
 @dataclass(frozen=True)
 class Carriageway:
-    """Lanes with one direction of travel. ``offset`` is the x (m) of its left edge seen from the camera."""
+    """Lanes with one direction of travel. ``offset`` is the x (m) of its left edge seen from the camera.
+
+    ``size_scale``: the vehicles of this carriageway are drawn from the size priors times this factor. For a real
+    camera whose calibration shrinks one side of the road (its lanes measure narrower than they are), vehicles
+    there look smaller in the image than their true size says, and labels made on it (by eye or by fitting boxes
+    to the image) are smaller too: the synthetic vehicles then look, and are labelled, as the real ones appear.
+    """
 
     lanes: int = field(metadata=spec(ge=1, le=8))
     direction: str = field(metadata=spec(choices=("away", "toward"), doc="away = +y"))
     offset: float = 0.0
+    size_scale: float = field(default=1.0, metadata=spec(gt=0.5, le=1.5, doc="factor on the sampled (l, w, h)"))
 
 
 @dataclass(frozen=True)
@@ -110,6 +117,10 @@ class RoadSection:
             out += [(c.offset + (i + 0.5) * self.lane_width, d) for i in range(c.lanes)]
         return out
 
+    def lane_size_scales(self) -> list[float]:
+        """The ``size_scale`` of every lane's carriageway, in the order of :meth:`lane_centers`."""
+        return [float(c.size_scale) for c in self.carriageways for _ in range(c.lanes)]
+
 
 @dataclass(frozen=True)
 class TrafficSection:
@@ -147,6 +158,15 @@ class AppearanceSection:
 
 
 @dataclass(frozen=True)
+class ParkedVehicle:
+    """A vehicle standing still in the plate (road-aligned, yaw 0, on the ground): labelled in every frame."""
+
+    type: str = field(metadata=spec(choices=CLASS_NAMES))
+    center: tuple[float, ...] = field(metadata=spec(length=2, doc="(x, y) of the box centre on the ground (m)"))
+    dims: tuple[float, ...] = field(metadata=spec(gt=0, length=3, doc="(l, w, h) m"))
+
+
+@dataclass(frozen=True)
 class BackgroundSection:
     """A real background plate (and road mask) to render over, paths relative to the scene file.
 
@@ -158,11 +178,17 @@ class BackgroundSection:
     inside it (also without a plate).
     ``plate_command``: how to build the plate when it is not in the repository
     (shown in the error when the plate file is missing).
+    ``parked``: vehicles that stand in the plate (a parked car is in every frame
+    of the real camera, and real labels label it): each is labelled in every
+    frame, and rendered into the depth and instance passes only (the plate
+    shows it), so a synthetic vehicle behind it is hidden by it, one in front
+    of it hides it, and its visibility label counts that. Needs a plate.
     """
 
     plate: str | None = None
     road_mask: str | None = None
     plate_command: str | None = None
+    parked: tuple[ParkedVehicle, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -260,6 +286,8 @@ def _check_background(scene: SceneConfig, camera: CameraModel, path) -> None:
     from .io.plates import read_plate, read_road_mask
 
     plate, mask = scene.background_paths()
+    if scene.background.parked and plate is None:
+        raise ConfigError(path, "background.parked", "parked vehicles stand in a plate: give background.plate too")
     for key, file, read in (("background.plate", plate, read_plate), ("background.road_mask", mask, read_road_mask)):
         if file is None:
             continue

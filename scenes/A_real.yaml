@@ -8,11 +8,16 @@
 # stills to session0_center_000000 by phase correlation: shifts (0.00, -0.73), (0.00, -0.70), (-0.25, -1.13) px,
 # and matching exposure: gains 0.96, 0.95, 1.02) wins, each frame first leaving out its own vehicle blobs;
 # where no majority agrees, the frame closest to the smoothed surrounding plate decides. Moving vehicles are
-# removed; the PARKED vehicles are KEPT (the red car on the left side strip at x = 0.0 m, y = 90 m, and the cars
-# of the car park on the right at x ~ 40 m): they are real and static in every frame, outside every lane and
-# outside the region (x from 1.97 m), so a synthetic vehicle is never placed on them, and a real test frame shows
-# them unlabelled as well; inpainting them from 4 frames that all show them would only paint a smear (the kind of
-# unreal texture the detector took for vehicles in issue 12).
+# removed; the PARKED vehicles are KEPT (the red car on the left side strip, and the cars of the car park on the
+# right at x ~ 40 m): they are real and static in every frame, outside every lane, so a synthetic vehicle is never
+# placed on them; inpainting them from 4 frames that all show them would only paint a smear (the kind of unreal
+# texture the detector took for vehicles in issue 12). The official SVLD-3D labels of this camera LABEL the parked
+# red car (in each of the 5 frames of ../shared/reference/svld3d/DATA2021_val_excerpt.txt) and not the car park, so
+# the red car is `background.parked`: labelled in every synthetic frame (the plate shows it; synthetic vehicles
+# hide it or are hidden by it through the depth pass), else a model learns it as background and misses a car that
+# real labels count. Its box: our own hand box (scenes/labels/A_real_frames_2d.yaml, 142-222 x 330-398 px)
+# lifted with `centerloc3d data lift` (a car of the mean size standing on the road: x 0.06 m, y 82.76 m; the
+# lift's rms 3.7 px).
 #
 # Lanes, fitted to the real markings of the plate: the plate was back-projected to the road plane (z = 0) with
 # this calibration, and each line's x was measured as the brightest column (white top-hat, contrast 44-69 grey
@@ -24,6 +29,12 @@
 #     becomes an exit beyond y ~ 60 m, hence b up to +-1.9 cm/m); with the one lane width 3.48 m its two lanes
 #     are centred on the measured span: offset 18.75 m (divider at 22.23 m, 0.11 m from the marking; the edges
 #     0.6 m outside the measured 2.9-3.0 m lanes).
+#   The far lanes measure 2.9-3.0 m under this calibration against 3.48 m near: the calibration shrinks the far
+#   side of the road by ~15 %, and real vehicles there look smaller than their true size says. Our hand boxes of
+#   the real frames agree: fitting each car's rectangle with `data lift`'s box scaled by s
+#   (`scripts/apparent_size.py`) gives a median s of 0.90 on the near carriageway (16 cars) and 0.80 on the far
+#   one (6 cars), 0.89 of the near ones. So the far carriageway draws its vehicles at size_scale 0.85 (the
+#   lane-width ratio): they look as the real ones do, and are labelled as they look.
 # Road mask: BrnoCompSpeed's video_mask (real_frames_sceneA/brno_session0_center_video_mask.png) is its speed
 # measurement zone: the near carriageway only, up to y ~ 80 m. It would drop every far-carriageway vehicle and a
 # third of the 120 m region, so it is NOT used; vehicles stay on the fitted lanes.
@@ -42,12 +53,14 @@ background:
     ../shared/reference/real_frames_sceneA/session0_center_005826.jpg
     ../shared/reference/real_frames_sceneA/brno_session0_center_screen.png
     --out runs/plates/A_real_plate.png
+  parked:
+    - {type: Car, center: [0.06, 82.76], dims: [4.39, 1.79, 1.47]}
 region: {along: 120, across: 25}
 road:
   lane_width: 3.48
   carriageways:
     - {lanes: 3, direction: toward, offset: 3.24}
-    - {lanes: 2, direction: away, offset: 18.75}
+    - {lanes: 2, direction: away, offset: 18.75, size_scale: 0.85}
   shoulder: 1.0
 traffic: {vehicles: [6, 16], congestion: [0.0, 0.4], style: detailed, lateral_std: 0.15}
 # overcast: light mostly from the sky (roofs, bonnets and windscreens brighter than the sides), a soft dark

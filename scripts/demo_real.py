@@ -150,54 +150,92 @@ def real_predictions(bindir: Path, checkpoint: Path, out: Path) -> None:
 BOXES_2D = ROOT / "scenes" / "labels" / "A_real_frames_2d.yaml"  # hand-drawn boxes of real frames (not a scene)
 
 
-def real_2d_report(predictions: Path, iou: float = 0.5) -> dict:
+def _projected_rect(camera, obj) -> tuple:
+    """``(x1, y1, x2, y2)``: the rectangle around the projection of a detection's 3D box (its ``vertex3d``): what the
+    3D output says in the image (the regressed vertices, ``vertex2d``, are a separate head and can disagree)."""
+    uv = camera.project(obj.vertex3d)
+    return (*uv.min(0), *uv.max(0))
+
+
+def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDICT_THRESHOLD, along: float = 120.0) -> dict:
     """Vehicles found and detections on nothing in the real frames with hand-drawn 2D boxes (BOXES_2D), by
     :func:`centerloc3d.metrics.hand_boxes.match_hand_boxes` (a detection's rectangle: around its projected 3D box),
-    per frame and per direction of travel (``toward`` / ``away``: the scene's carriageway nearest to the ground point
-    under the middle of the box's bottom edge, back-projected with the official calibration)."""
+    per frame and per direction of travel (``toward`` / ``away``: the scene's carriageway nearest to the lifted box;
+    ``parked``: off the road and its shoulders, the parked red car).
+
+    In 3D, against the hand boxes lifted to road-aligned boxes (``centerloc3d data lift --fit-scale``: a car's mean
+    size scaled to fit its rectangle, as official labels fit boxes to the image; the one official label is 0.13 m
+    from its lifted box): ``found_3d``, the vehicles within ``along`` m whose detection (the one that found it in 2D)
+    has 3D IoU >= 0.5 with the lifted box, and ``along_error_m``, that detection's position along the road minus the
+    lifted box's (m), for every vehicle found in 2D. A proxy for real 3D labels, as good as a by-eye rectangle.
+    """
+    from centerloc3d.annotate.lift import lift_frame
+    from centerloc3d.geometry import boxes_from_vertices
     from centerloc3d.io.svld3d import read_annotation, read_calibration
     from centerloc3d.metrics.hand_boxes import match_hand_boxes, read_hand_boxes
+    from centerloc3d.metrics.iou import iou3d
     from centerloc3d.scene import load_scene
 
     road = load_scene(SCENE).road
     camera = read_calibration(official_calibration(), (1920, 1080))
-    out = {"frames": {}, "vehicles": 0, "found": 0, "false_positives": 0,
-           "by_direction": {d: {"vehicles": 0, "found": 0} for d in ("toward", "away")}}
+    out = {"frames": {}, "vehicles": 0, "found": 0, "false_positives": 0, "within": along, "vehicles_within": 0,
+           "found_3d": 0, "along_error_m": [],
+           "by_direction": {d: {"vehicles": 0, "found": 0, "vehicles_within": 0, "found_3d": 0}
+                            for d in ("toward", "away", "parked")}}
     for frame, boxes in read_hand_boxes(BOXES_2D).items():
         xml = predictions / "Annotations" / f"{frame}.xml"
         if not xml.is_file():
             continue
-        dets = [o for o in read_annotation(xml).objects if float(o.extra.get("score", 0)) >= PREDICT_THRESHOLD]
-        rects = [(*o.vertex2d.min(0), *o.vertex2d.max(0)) for o in dets]
+        dets = [o for o in read_annotation(xml).objects if float(o.extra.get("score", 0)) >= threshold]
+        rects = [_projected_rect(camera, o) for o in dets]
         m = match_hand_boxes(rects, [float(o.extra["score"]) for o in dets], boxes["vehicles"], boxes["ignore"], iou)
-        out["frames"][frame] = {k: m[k] for k in ("vehicles", "found", "false_positives")}
-        for k in ("vehicles", "found", "false_positives"):
-            out[k] += m[k]
-        v = np.asarray(boxes["vehicles"], dtype=np.float64).reshape(-1, 4)
-        ground_x = camera.backproject(np.stack([(v[:, 0] + v[:, 2]) / 2, v[:, 3]], 1), 0.0)[:, 0]
-        for k, x in enumerate(ground_x):
-            direction = road.carriageway_at(x).direction
-            out["by_direction"][direction]["vehicles"] += 1
-            out["by_direction"][direction]["found"] += int(k in m["found_index"])
+        lifted = boxes_from_vertices(np.stack([o.vertex3d for o in lift_frame(camera, boxes["vehicles"], boxes["types"],
+                                                                             fit_scale=True)]))
+        det_boxes = boxes_from_vertices(np.stack([o.vertex3d for o in dets])) if dets else np.zeros((0, 7))
+        matched = dict(m["pairs"])
+        frame_out = {k: m[k] for k in ("vehicles", "found", "false_positives")} | {"vehicles_within": 0, "found_3d": 0}
+        lo, hi = road.extent_x
+        for k, x in enumerate(lifted[:, 0]):
+            d = out["by_direction"]["parked" if not lo - road.shoulder <= x <= hi + road.shoulder
+                                    else road.carriageway_at(x).direction]
+            d["vehicles"] += 1
+            d["found"] += int(k in matched)
+            within = lifted[k, 1] <= along
+            hit = k in matched and iou3d(lifted[k:k + 1], det_boxes[matched[k]:matched[k] + 1])[0, 0] >= 0.5
+            if k in matched:
+                out["along_error_m"].append(float(det_boxes[matched[k], 1] - lifted[k, 1]))
+            for tally in (d, frame_out):
+                tally["vehicles_within"] += int(within)
+                tally["found_3d"] += int(within and hit)
+        out["frames"][frame] = frame_out
+        for k in ("vehicles", "found", "false_positives", "vehicles_within", "found_3d"):
+            out[k] += frame_out[k]
+    out["threshold"] = threshold
     return out
 
 
-def labelled_by_direction(predictions: Path, gt_root: Path, along: float = 120.0, iou: float = 0.5) -> dict:
+def labelled_by_direction(predictions: Path, gt_root: Path, along: float = 120.0, iou: float = 0.5,
+                          threshold: float = PREDICT_THRESHOLD) -> dict:
     """Recall at 2D IoU >= ``iou`` (rectangles around the projected 3D boxes, detections at the demo's threshold) of
     the labelled vehicles of ``gt_root`` within ``along`` m, per direction of travel of the carriageway nearest to
     each vehicle: the synthetic counterpart of :func:`real_2d_report`'s split."""
-    from centerloc3d.io.svld3d import read_annotation
+    from centerloc3d.io.files import resolve_in_root
+    from centerloc3d.io.svld3d import read_annotation, read_calibration
     from centerloc3d.metrics.iou import iou2d
     from centerloc3d.scene import load_scene
 
     road = load_scene(SCENE).road
     out = {d: {"vehicles": 0, "found": 0} for d in ("toward", "away")}
-    xywh = lambda objs: np.array([[*o.vertex2d.min(0), *(o.vertex2d.max(0) - o.vertex2d.min(0))] for o in objs]).reshape(-1, 4)  # noqa: E731
+    xywh = lambda r: np.array([[x1, y1, x2 - x1, y2 - y1] for x1, y1, x2, y2 in r]).reshape(-1, 4)  # noqa: E731
     for xml in sorted((gt_root / "Annotations").glob("*.xml")):
-        gt = [o for o in read_annotation(xml).objects if o.vertex3d.mean(0)[1] <= along]
+        truth = read_annotation(xml)
+        camera = read_calibration(resolve_in_root(truth.calibfile, gt_root, "Calib", source=xml, field="calibfile",
+                                                  by_name=True), truth.size[:2])
+        gt = [o for o in truth.objects if o.vertex3d.mean(0)[1] <= along]
         dets = [o for o in read_annotation(predictions / "Annotations" / xml.name).objects
-                if float(o.extra.get("score", 0)) >= PREDICT_THRESHOLD]
-        best = iou2d(xywh(gt), xywh(dets)).max(1) if gt and dets else np.zeros(len(gt))
+                if float(o.extra.get("score", 0)) >= threshold]
+        best = (iou2d(xywh([_projected_rect(camera, o) for o in gt]), xywh([_projected_rect(camera, o) for o in dets])).max(1)
+                if gt and dets else np.zeros(len(gt)))
         for o, b in zip(gt, best):
             direction = road.carriageway_at(o.vertex3d.mean(0)[0]).direction
             out[direction]["vehicles"] += 1
@@ -209,9 +247,17 @@ def print_real_2d(boxes: dict) -> None:
     d = boxes["by_direction"]
     print(f"   real frames with our hand-drawn 2D boxes ({BOXES_2D.name}): {boxes['found']} of {boxes['vehicles']} "
           f"vehicles found at 2D IoU >= 0.5 (toward the camera {d['toward']['found']} of {d['toward']['vehicles']}, "
-          f"away {d['away']['found']} of {d['away']['vehicles']}), {boxes['false_positives']} detections on nothing "
-          f"(score >= {PREDICT_THRESHOLD}); per frame: " + ", ".join(
+          f"away {d['away']['found']} of {d['away']['vehicles']}, parked {d['parked']['found']} of "
+          f"{d['parked']['vehicles']}), {boxes['false_positives']} detections on nothing "
+          f"(score >= {boxes.get('threshold', PREDICT_THRESHOLD)}); per frame: " + ", ".join(
               f"{k[-6:]} {v['found']}/{v['vehicles']} ({v['false_positives']} FP)" for k, v in boxes["frames"].items()))
+    err = np.asarray(boxes["along_error_m"])
+    print(f"   in 3D, against the hand boxes lifted to 3D (data lift --fit-scale; a proxy for real labels): {boxes['found_3d']} of "
+          f"{boxes['vehicles_within']} vehicles within {boxes['within']:.0f} m at 3D IoU >= 0.5 (toward "
+          f"{d['toward']['found_3d']} of {d['toward']['vehicles_within']}, away {d['away']['found_3d']} of "
+          f"{d['away']['vehicles_within']}, parked {d['parked']['found_3d']} of {d['parked']['vehicles_within']}); position along the road of the {len(err)} found in 2D: "
+          + (f"median error {np.median(err):+.2f} m, median |error| {np.median(np.abs(err)):.2f} m" if len(err) else "none")
+          + "; per frame: " + ", ".join(f"{k[-6:]} {v['found_3d']}/{v['vehicles_within']}" for k, v in boxes["frames"].items()))
 
 
 def real_report(title: str, metrics_file: Path, predictions: Path) -> dict:
@@ -263,14 +309,17 @@ def main(argv=None) -> int:
     ap.add_argument("--gt", metavar="ROOT", default=None,
                     help="with --report: the predictions are of the labelled (synthetic) frames of this SVLD-3D root; "
                          "print their recall per direction of travel instead")
+    ap.add_argument("--threshold", type=float, default=PREDICT_THRESHOLD,
+                    help=f"with --report: the score threshold (default: the demo's {PREDICT_THRESHOLD}); the predictions "
+                         "must have been written with a threshold no higher")
     args = ap.parse_args(argv)
     if args.report and args.gt:
-        d = labelled_by_direction(Path(args.report), Path(args.gt))
+        d = labelled_by_direction(Path(args.report), Path(args.gt), threshold=args.threshold)
         print("   labelled vehicles within 120 m found at 2D IoU >= 0.5: " + ", ".join(
             f"{k} {v['found']} of {v['vehicles']}" for k, v in d.items()))
         return 0
     if args.report:
-        print_real_2d(real_2d_report(Path(args.report)))
+        print_real_2d(real_2d_report(Path(args.report), threshold=args.threshold))
         return 0
     OUT = Path(args.out).resolve()
     OUT.mkdir(parents=True, exist_ok=True)

@@ -26,7 +26,7 @@ from centerloc3d.scene import SceneConfig
 from .background import composite, scene_background
 from .labels import label_vehicles
 from .shadows import darken, ground_shadow_mask, sun_direction
-from .traffic import sample_traffic
+from .traffic import parked_vehicles, sample_traffic
 from .world import build_world
 
 
@@ -173,6 +173,18 @@ def camera_effects(image: np.ndarray, scene: SceneConfig, rng, out: np.ndarray |
     return img, quality
 
 
+def hide_parked(color: np.ndarray, coverage: np.ndarray, instances: np.ndarray, first_id: int) -> None:
+    """Let the plate show through where parked vehicles (instance ids ``>= first_id``) were rendered: their pixels
+    and the 1-pixel fringe around them that holds no other vehicle get ``color`` 0 and ``coverage`` 0 (in place).
+    A traffic vehicle in front of a parked one keeps its pixels (it hides it)."""
+    mask = instances >= first_id
+    if not mask.any():
+        return
+    fringe = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ((instances == 0) | mask)
+    color[fringe] = 0
+    coverage[fringe] = 0
+
+
 def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, renderer) -> Frame:
     """Render frame ``index`` of ``(scene, seed)`` with ``renderer`` (:class:`simgen.render.Renderer`).
 
@@ -180,6 +192,7 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     the plate -> camera effects; labels come from the analytic projection.
     """
     from vehicle_meshes import pose_matrix, vehicle_parts
+    from vehicle_meshes.builders import box_parts
 
     t0 = time.perf_counter()
     rng = frame_streams(seed, index)
@@ -187,12 +200,15 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     plate = None if background is None else background.plate
     road_mask = None if background is None else background.road_mask
     vehicles = sample_traffic(scene, camera, rng["traffic"], road_mask=road_mask)
+    parked = parked_vehicles(scene) if plate is not None else []
     _, _, y0, y1 = scene.region_bounds(camera)
     world = build_world(scene, (y0, y1), rng["world"], plate=plate is not None)
     placed = []
     for veh in vehicles:
         parts = vehicle_parts(veh.type, veh.dims, scene.traffic.style, rng["meshes"])
         placed.append((parts, pose_matrix(veh.center, veh.dims, veh.yaw)))
+    for veh in parked:  # depth and instances only: the plate shows them (see hide_parked)
+        placed.append((box_parts(veh.dims, np.random.default_rng(0)), pose_matrix(veh.center, veh.dims, veh.yaw)))
     light = sample_light(scene, rng["look"])
     a = scene.appearance
     light["sky"] = a.sky_light.sample(rng["ground"])
@@ -200,7 +216,7 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     t1 = time.perf_counter()
     out = renderer.render(camera, world, placed, light, shadows=a.shadows)
     t2 = time.perf_counter()
-    labels = label_vehicles(camera, vehicles, out.instances)
+    labels = label_vehicles(camera, vehicles + parked, out.instances)
     t3 = time.perf_counter()
     shadow = None
     if vehicles and (contact > 0 or sun > 0):
@@ -213,6 +229,8 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
             color = darken(color, shadow)
     else:
         coverage = out.coverage if out.coverage is not None else np.where(out.alpha, 255, 0).astype(np.uint8)
+        if parked:
+            hide_parked(out.color, coverage, out.instances, first_id=len(vehicles) + 1)
         color = composite(darken(plate, shadow), out.color, coverage)
     image, quality = camera_effects(color, scene, rng["look"], out=color)
     t4 = time.perf_counter()

@@ -8,7 +8,8 @@ metres; camera at ``(0, 0, h)``. A frame's traffic is drawn from one
 Placement, per frame:
 
 1. ``n = round(traffic.vehicles)`` vehicles and a congestion ``c`` in [0, 1];
-2. per vehicle: type (``traffic.mix``), dimensions (the size priors), a lane
+2. per vehicle: type (``traffic.mix``), dimensions (the size priors, times the
+   ``size_scale`` of the lane's carriageway), a lane
    (uniform over ``road.lane_centers()``), a yaw deviation ``N(0, yaw_std)``, a
    lateral offset ``N(0, lateral_std)`` and a gap ``U(min_gap, min_gap + (1 - c) * 60)`` m
    to the vehicle before it in its lane;
@@ -176,11 +177,14 @@ def max_yaw_deviation(length: float, width: float, lane_width: float) -> float:
     return math.asin(min(1.0, lane_width / 2 / half_diag)) - phi
 
 
-def _draft(traffic, lanes, lane_width, c, rng):
-    """One vehicle's random attributes (a fixed number of draws) and its fitted yaw / lateral offset, or None."""
+def _draft(traffic, lanes, lane_width, c, rng, size_scales=None):
+    """One vehicle's random attributes (a fixed number of draws) and its fitted yaw / lateral offset, or None.
+    ``size_scales``: a factor on the sampled dimensions per lane (None: 1)."""
     vtype = sample_type(traffic.mix, rng)
     dims = sample_dims(vtype, rng)
     lane = int(rng.integers(len(lanes)))
+    if size_scales is not None and size_scales[lane] != 1.0:
+        dims = dims * size_scales[lane]
     yaw_z, lat_z, gap_u = rng.normal(), rng.normal(), rng.uniform()
     length, width = float(dims[0]), float(dims[1])
     limit = max_yaw_deviation(length, width, lane_width)
@@ -206,6 +210,13 @@ def _queue_positions(drafts, y0: float, y1: float, u: float) -> list[float]:
     return [start + y for y in ys]
 
 
+def parked_vehicles(scene) -> list[Vehicle]:
+    """The scene's ``background.parked`` vehicles (standing in the plate): yaw 0, ``lane`` -1, ``direction`` +1 (a
+    box: which way it faces is not modelled)."""
+    return [Vehicle(p.type, np.array([p.center[0], p.center[1], p.dims[2] / 2]), np.array(p.dims, dtype=np.float64),
+                    0.0, -1, 1) for p in scene.background.parked]
+
+
 def sample_traffic(scene, camera, rng: np.random.Generator, road_mask: np.ndarray | None = None) -> list[Vehicle]:
     """The vehicles of one frame of ``scene`` seen by ``camera``, drawn from ``rng`` only.
 
@@ -218,14 +229,16 @@ def sample_traffic(scene, camera, rng: np.random.Generator, road_mask: np.ndarra
 
     Returns:
         Vehicles sorted by lane then y; at most ``round(traffic.vehicles)`` of
-        them (those that do not fit or are out of view are skipped).
+        them (those that do not fit, also beside the scene's parked vehicles, or are out of view are skipped).
+        The parked vehicles themselves are not among them (:func:`parked_vehicles`).
     """
     traffic, road = scene.traffic, scene.road
     n = int(math.floor(traffic.vehicles.sample(rng) + 0.5))
     c = float(np.clip(traffic.congestion.sample(rng), 0.0, 1.0))
     lanes = road.lane_centers()
     _, _, y0, y1 = scene.region_bounds(camera)
-    drafts = [_draft(traffic, lanes, road.lane_width, c, rng) for _ in range(n)]
+    scales = road.lane_size_scales()
+    drafts = [_draft(traffic, lanes, road.lane_width, c, rng, scales) for _ in range(n)]
     placements = rng.uniform(size=len(lanes))
     candidates: list[Vehicle] = []
     for lane in range(len(lanes)):
@@ -239,10 +252,11 @@ def sample_traffic(scene, camera, rng: np.random.Generator, road_mask: np.ndarra
     if not candidates:
         return []
     kept: list[Vehicle] = []
+    parked = parked_vehicles(scene)
     for vehicle, corners in zip(candidates, vehicle_vertices(candidates)):
         if road_mask is not None and not on_road(camera, vehicle, road_mask):
             continue
-        if _fits(vehicle, kept) and in_view(camera, corners):
+        if _fits(vehicle, kept + parked) and in_view(camera, corners):
             kept.append(vehicle)
     return kept
 

@@ -12,6 +12,12 @@ consistent with the camera); what is approximate is the box itself, about
 as good as the rectangle: +-10 px at 1920 px is about +-1 m along the road at
 60 m for scene A's camera. Such labels teach what real vehicles look like;
 their depth is only as good as a by-eye rectangle.
+
+With ``fit_scale`` a car's whole size (l, w, h together) is scaled too, by
+the factor in :data:`CAR_SCALES` whose box fits the rectangle best: the box
+then looks as big as the car does under the calibration, as official labels,
+made by fitting boxes to the image, are (their far-carriageway cars of scene A
+are 3.0-3.7 m long, the near ones 3.9-4.7 m).
 """
 from __future__ import annotations
 
@@ -24,6 +30,9 @@ from ..geometry import box_2d, box_vertices, perspective_from_center, project_po
 # in empty air above a car's bonnet and boot (its roof is shorter and narrower than its body), so a rectangle drawn
 # around the car is lower at the top than the box's projection, most on vehicles seen obliquely
 RECT_WEIGHTS = np.array([1.0, 0.3, 1.0, 1.0])
+# factors a car's mean size may be scaled by with fit_scale: the car prior's length range 3.2-5.6 m is 0.73-1.28 of
+# its mean 4.39 m
+CAR_SCALES = np.round(np.arange(0.72, 1.28 + 1e-9, 0.02), 2)
 
 
 def _rectangle(P: np.ndarray, centre_xy, dims) -> np.ndarray:
@@ -80,13 +89,22 @@ def lift_rectangle(camera, rect, dims, length_range=None) -> tuple[np.ndarray, n
     return np.array([fit.x[0], fit.x[1], 0.5 * h]), np.array([length, w, h]), rms
 
 
-def lift_frame(camera, vehicles, types) -> list:
+def apparent_scale(camera, rect, dims, scales=CAR_SCALES) -> tuple[float, np.ndarray, np.ndarray, float]:
+    """The factor of ``scales`` by which the box of size ``dims`` (m) must be scaled so that its lifted projection
+    fits ``rect`` best: ``(scale, centre (3,), dims (3,), rms px)`` of that fit (:func:`lift_rectangle`)."""
+    fits = [(lift_rectangle(camera, rect, np.asarray(dims, dtype=np.float64) * s), float(s)) for s in scales]
+    (centre, size, rms), s = min(fits, key=lambda f: f[0][2])
+    return s, centre, size, rms
+
+
+def lift_frame(camera, vehicles, types, fit_scale: bool = False) -> list:
     """Official labels (:class:`~centerloc3d.io.svld3d.ObjectLabel`) of one frame's drawn rectangles.
 
     Args:
         camera: the frame's :class:`~centerloc3d.geometry.CameraModel`.
         vehicles: ``(M, 4)`` rectangles (px).
         types: ``M`` type names (``Car`` / ``Truck`` / ``Bus``).
+        fit_scale: scale each car's mean size by its :func:`apparent_scale` (see the module doc).
 
     Each label's ``extra`` carries ``lift_rms`` (px): how well the box's projection fits the rectangle.
     """
@@ -103,7 +121,10 @@ def lift_frame(camera, vehicles, types) -> list:
         # a car's length is the mean (a rectangle pins it poorly: +-1 m for +-5 px); a truck's or bus's, from 5 to
         # 20 m, is refined within its prior
         length_range = None if name == "Car" else (prior[0].low, prior[0].high)
-        centre, dims, rms = lift_rectangle(camera, rect, dims, length_range)
+        if fit_scale and name == "Car":
+            _, centre, dims, rms = apparent_scale(camera, rect, dims)
+        else:
+            centre, dims, rms = lift_rectangle(camera, rect, dims, length_range)
         v3 = box_vertices(centre, dims, 0.0)
         v2 = project_points(camera.P, v3)
         perspective = str(perspective_from_center(centre))
@@ -115,7 +136,7 @@ def lift_frame(camera, vehicles, types) -> list:
     return labels
 
 
-def write_lifted_root(boxes_file, images, camera, out_dir, frames=None) -> dict:
+def write_lifted_root(boxes_file, images, camera, out_dir, frames=None, fit_scale: bool = False) -> dict:
     """An SVLD-3D root (``JPEGImages``, ``Annotations``, ``Calib``, ``ImageSets/Main/all.txt``) of the frames of
     ``boxes_file`` with their rectangles lifted to 3D (:func:`lift_frame`); returns ``{frame: n_labels}``.
 
@@ -125,6 +146,7 @@ def write_lifted_root(boxes_file, images, camera, out_dir, frames=None) -> dict:
         camera: the frames' :class:`~centerloc3d.geometry.CameraModel`.
         out_dir: the root to write (files written atomically).
         frames: the frames to take (default: every frame of the file); a frame the file lacks raises.
+        fit_scale: see :func:`lift_frame`.
     """
     from pathlib import Path
 
@@ -151,7 +173,7 @@ def write_lifted_root(boxes_file, images, camera, out_dir, frames=None) -> dict:
             raise ValueError(f"{source}: not an image of the camera's size {camera.image_size}")
         ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 95]) if source.suffix != ".jpg" else (True, None)
         write_bytes_atomic(out / "JPEGImages" / f"{frame}.jpg", source.read_bytes() if jpeg is None else jpeg.tobytes())
-        labels = lift_frame(camera, boxes[frame]["vehicles"], boxes[frame]["types"])
+        labels = lift_frame(camera, boxes[frame]["vehicles"], boxes[frame]["types"], fit_scale)
         ann = Annotation(filename=f"JPEGImages/{frame}.jpg", calibfile="Calib/camera.xml",
                          size=(image.shape[1], image.shape[0], 3), objects=labels)
         write_bytes_atomic(out / "Annotations" / f"{frame}.xml", annotation_to_xml(ann).encode())

@@ -17,6 +17,9 @@ def add_lift_parser(ds) -> None:
     c.add_argument("--calib", required=True, help="the frames' camera: official calibration XML or BrnoCompSpeed JSON")
     c.add_argument("--frames", nargs="+", help="frames to take (default: all of BOXES)")
     c.add_argument("--out", required=True, help="SVLD-3D root to write (split 'all')")
+    c.add_argument("--fit-scale", action="store_true",
+                   help="scale each car's mean size (0.72-1.28) to fit its rectangle best, as official labels fit "
+                        "boxes to the image (default: the mean size)")
     c.set_defaults(func=run_lift)
 
 
@@ -37,7 +40,7 @@ def run_lift(args) -> int:
         return 1
     try:
         camera = read_camera_file(args.calib, (first.shape[1], first.shape[0]))
-        counts = write_lifted_root(args.boxes, args.images, camera, args.out, args.frames)
+        counts = write_lifted_root(args.boxes, args.images, camera, args.out, args.frames, args.fit_scale)
     except (DataFormatError, ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

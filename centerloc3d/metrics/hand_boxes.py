@@ -25,7 +25,8 @@ def _xywh(rects) -> np.ndarray:
 
 
 def match_hand_boxes(detections, scores, vehicles, ignore=(), iou: float = 0.5, ignore_iou: float = 0.3) -> dict:
-    """``{"vehicles", "found", "false_positives", "found_index"}`` of one frame.
+    """``{"vehicles", "found", "false_positives", "found_index", "pairs"}`` of one frame; ``pairs``: ``(vehicle,
+    detection)`` indices of each vehicle found, in the order found.
 
     Args:
         detections: ``(N, 4)`` detection rectangles (px).
@@ -41,15 +42,18 @@ def match_hand_boxes(detections, scores, vehicles, ignore=(), iou: float = 0.5, 
     with_vehicles = iou2d(det, veh) if len(veh) and len(det) else np.zeros((len(det), len(veh)))
     with_ignore = iou2d(det, ign) if len(ign) and len(det) else np.zeros((len(det), len(ign)))
     found: list[int] = []
+    pairs: list[tuple[int, int]] = []
     false_positives = 0
     for i in np.argsort(-scores, kind="stable"):
         free = [k for k in range(len(veh)) if k not in found]
         best = max(free, key=lambda k: with_vehicles[i, k], default=None)
         if best is not None and with_vehicles[i, best] >= iou:
             found.append(best)
+            pairs.append((int(best), int(i)))
         elif not (np.any(with_ignore[i] >= ignore_iou) or any(with_vehicles[i, k] >= iou for k in found)):
             false_positives += 1
-    return {"vehicles": len(veh), "found": len(found), "false_positives": false_positives, "found_index": sorted(found)}
+    return {"vehicles": len(veh), "found": len(found), "false_positives": false_positives, "found_index": sorted(found),
+            "pairs": pairs}
 
 
 def read_hand_boxes(path) -> dict:

@@ -1,9 +1,11 @@
 # Hand-drawn 2D boxes of the vehicles in the real frames of scene A's camera in ../shared/reference
 # (our own labels, drawn by eye on a 50 px grid, about +-10 px; pixels of the 1920x1080 frames):
-# x1, y1, x2, y2, type. Used by scripts/demo_real.py to count, on real pixels, how many vehicles a model finds
+# x1, y1, x2, y2, type. The parked red car on the left strip (142-222 x 330-398) is a vehicle here: the official
+# SVLD-3D labels of this camera label it (every frame of ../shared/reference/svld3d/DATA2021_val_excerpt.txt).
+# Used by scripts/demo_real.py to count, on real pixels, how many vehicles a model finds
 # (a detection whose enclosing rectangle has 2D IoU >= 0.5 with a box) and how many of its detections stand on
-# nothing. `ignore`: parked vehicles (outside every lane: the red car on the left strip, the car park on the
-# right) and vehicles too far or too small to label surely; a detection on them counts neither way.
+# nothing. `ignore`: the car park on the right (the official labels leave it out) and vehicles too far or too small
+# to label surely; a detection on them counts neither way.
 # session0_center_000000 is the labelled SVLD-3D frame: its one official label is the white car
 # (389, 268, 454, 319) here.
 session0_center_000000:
@@ -12,8 +14,8 @@ session0_center_000000:
     - [390, 270, 450, 320, Car]
     - [548, 207, 588, 238, Car]
     - [600, 202, 637, 235, Car]
+    - [142, 330, 222, 398, Car]
   ignore:
-    - [142, 330, 222, 398]
     - [210, 135, 250, 164]
     - [1700, 380, 1920, 470]
     - [1710, 360, 1870, 440]
@@ -34,8 +36,8 @@ session0_center_005213:
     - [988, 375, 1078, 425, Car]
     - [1122, 372, 1206, 428, Car]
     - [985, 418, 1098, 490, Car]
+    - [142, 330, 222, 398, Car]
   ignore:
-    - [142, 330, 222, 398]
     - [165, 135, 190, 152]
     - [510, 125, 550, 160]
     - [1650, 362, 1763, 435]
@@ -46,7 +48,7 @@ session0_center_005826:
     - [600, 352, 684, 418, Car]
     - [675, 535, 820, 660, Car]
     - [875, 550, 1022, 660, Car]
+    - [142, 330, 222, 398, Car]
   ignore:
-    - [142, 330, 222, 398]
     - [1700, 380, 1920, 470]
     - [1710, 360, 1870, 440]

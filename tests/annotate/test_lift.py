@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from centerloc3d.annotate.lift import lift_frame, lift_rectangle, write_lifted_root
+from centerloc3d.annotate.lift import apparent_scale, lift_frame, lift_rectangle, write_lifted_root
 from centerloc3d.geometry import CameraModel, box_vertices, project_points
 from centerloc3d.io.check import check_dataset
 from centerloc3d.io.svld3d import read_annotation, read_calibration, write_calibration
@@ -55,6 +55,21 @@ def test_a_car_drawn_5_px_loose_moves_the_box_little(camera):
     moved, _, rms = lift_rectangle(camera, rect, dims)
     assert np.linalg.norm(moved[:2] - centre[:2]) < 1.0
     assert rms > 1.0  # it cannot fit a rectangle 10 px too large exactly
+
+
+@pytest.mark.parametrize("scale", [0.80, 1.0, 1.16])
+def test_fit_scale_recovers_the_size_of_a_scaled_car_and_without_it_the_mean_size_misfits(scale, camera):
+    mean = np.array([p.truncated_mean for p in SIZE_PRIORS["Car"]])
+    centre = [21.0, 70.0, scale * mean[2] / 2]
+    rect = rectangle_of(camera, centre, scale * mean)
+    s, c, d, rms = apparent_scale(camera, rect, mean)
+    assert s == pytest.approx(scale) and rms < 1e-3
+    np.testing.assert_allclose(c, centre, atol=1e-4)
+    np.testing.assert_allclose(d, scale * mean)
+    label = lift_frame(camera, [rect], ["Car"], fit_scale=True)[0]
+    np.testing.assert_allclose(label.dims, scale * mean)
+    plain = lift_frame(camera, [rect], ["Car"])[0]
+    assert (float(plain.extra["lift_rms"]) > 2.0) == (scale != 1.0)  # the mean size cannot fit a smaller/larger car
 
 
 def test_bad_rectangles_are_refused(camera):

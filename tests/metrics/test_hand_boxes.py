@@ -32,6 +32,12 @@ def test_higher_scores_match_first():
     # two detections compete for vehicle 0: the higher-scored one (listed second) takes it, the other is a duplicate
     m = match_hand_boxes([[1, 0, 11, 10], [0, 0, 10, 10]], [0.4, 0.9], VEHICLES, [])
     assert (m["found"], m["false_positives"]) == (1, 0)
+    assert m["pairs"] == [(0, 1)]  # vehicle 0 found by detection 1
+
+
+def test_pairs_name_each_vehicle_and_the_detection_that_found_it():
+    m = match_hand_boxes([[101, 0, 121, 20], [500, 500, 510, 510], [0, 1, 10, 11]], [0.9, 0.8, 0.7], VEHICLES, IGNORE)
+    assert m["pairs"] == [(1, 0), (0, 2)] and m["found_index"] == [0, 1] and m["false_positives"] == 1
 
 
 def test_bad_rectangles_and_scores_are_refused():
@@ -44,7 +50,7 @@ def test_bad_rectangles_and_scores_are_refused():
 def test_the_repository_hand_boxes_of_scene_A_read_and_contain_the_official_label():
     path = Path(__file__).resolve().parents[2] / "scenes" / "labels" / "A_real_frames_2d.yaml"
     boxes = read_hand_boxes(path)
-    assert sum(len(b["vehicles"]) for b in boxes.values()) == 23
+    assert sum(len(b["vehicles"]) for b in boxes.values()) == 26  # 23 moving, the parked red car in each of 3 frames
     # the one official label of session0_center_000000 (bbox2d 389, 268, 65 x 51) is one of our boxes (IoU > 0.8)
     official = np.array([[389, 268, 454, 319]])
     m = match_hand_boxes(official, [1.0], boxes["session0_center_000000"]["vehicles"], iou=0.8)

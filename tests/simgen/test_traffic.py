@@ -226,3 +226,26 @@ def test_in_view_cases(scenes):
     aside = Vehicle("Car", [-300.0, 40.0, 0.75], dims, 0.0, 0, 1)
     assert in_view(camera, seen.vertices())
     assert not in_view(camera, behind.vertices()) and not in_view(camera, aside.vertices())
+
+
+def test_a_carriageways_size_scale_scales_its_vehicles_and_nothing_else(scenes):
+    """The same draws with the far carriageway's size_scale 0.85: its vehicles' (l, w, h) are 0.85 x the unscaled
+    ones, the other carriageway's are unchanged (where both frames keep the same vehicle)."""
+    scene, camera = scenes["B"]
+    far = max(range(len(scene.road.carriageways)), key=lambda i: scene.road.carriageways[i].offset)
+    ways = list(scene.road.carriageways)
+    ways[far] = dataclasses.replace(ways[far], size_scale=0.85)
+    scaled = dataclasses.replace(scene, road=dataclasses.replace(scene.road, carriageways=tuple(ways)))
+    far_lanes = {i for i, s in enumerate(scaled.road.lane_size_scales()) if s == 0.85}
+    assert len(far_lanes) == ways[far].lanes
+    compared = {True: 0, False: 0}
+    for i in range(FRAMES):
+        plain = {(v.lane, round(v.center[0], 6)): v for v in sample_traffic(scene, camera, frame_rng(0, i))}
+        for v in sample_traffic(scaled, camera, frame_rng(0, i)):
+            u = plain.get((v.lane, round(v.center[0], 6)))
+            if u is None:
+                continue
+            factor = 0.85 if v.lane in far_lanes else 1.0
+            assert np.allclose(v.dims, factor * u.dims), (i, v.lane)
+            compared[v.lane in far_lanes] += 1
+    assert compared[True] > 5 and compared[False] > 5

@@ -1,0 +1,63 @@
+"""scripts/demo_real.py's real-frame report: our hand boxes, in 2D (projected 3D boxes) and in 3D (lifted boxes)."""
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from centerloc3d.annotate.lift import lift_frame
+from centerloc3d.geometry import box_vertices, project_points
+from centerloc3d.io.svld3d import Annotation, ObjectLabel, read_calibration, write_annotation
+from centerloc3d.metrics.hand_boxes import read_hand_boxes
+from centerloc3d.metrics.iou import iou2d
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def demo_real(svld3d_dir):
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        import demo_real
+    finally:
+        sys.path.pop(0)
+    return demo_real
+
+
+def _write(folder: Path, frame: str, objects) -> None:
+    write_annotation(Annotation(filename=f"JPEGImages/{frame}.jpg", calibfile="Calib/c.xml", size=(1920, 1080, 3),
+                                objects=objects), folder / "Annotations" / f"{frame}.xml")
+
+
+def test_the_lifted_hand_boxes_as_detections_are_all_found_and_a_box_on_empty_road_is_a_false_positive(tmp_path, demo_real):
+    camera = read_calibration(demo_real.official_calibration(), (1920, 1080))
+    boxes = read_hand_boxes(demo_real.BOXES_2D)
+    (tmp_path / "Annotations").mkdir()
+    misfit = within = 0  # lifted boxes whose projection misses their own hand box
+    for frame, b in boxes.items():
+        dets = lift_frame(camera, b["vehicles"], b["types"], fit_scale=True)
+        for o, rect in zip(dets, b["vehicles"]):
+            uv = camera.project(o.vertex3d)
+            fits = iou2d(np.r_[rect[:2], rect[2:] - rect[:2]][None], np.r_[uv.min(0), uv.max(0) - uv.min(0)][None])[0, 0] >= 0.5
+            misfit += not fits
+            within += fits and o.vertex3d.mean(0)[1] <= 120.0
+            o.extra["score"] = "0.9"
+            o.vertex2d = o.vertex2d + 40.0  # the regressed vertices may be off: the report uses the 3D box
+        if frame.endswith("005826"):  # a car on empty asphalt of the near carriageway, 30 m out (no vehicle there)
+            v3 = box_vertices([5.0, 30.0, 0.75], [4.4, 1.8, 1.5], 0.0)
+            v2 = project_points(camera.P, v3)
+            dets.append(ObjectLabel(type="Car", bbox2d=np.r_[v2.min(0), v2.max(0) - v2.min(0)], vertex2d=v2,
+                                    dims=np.array([4.4, 1.8, 1.5]), perspective="right", base_point=v2[1],
+                                    vertex3d=v3, centroid2d=v2.mean(0), extra={"score": "0.5"}))
+        _write(tmp_path, frame, dets)
+    report = demo_real.real_2d_report(tmp_path)
+    n = sum(len(b["vehicles"]) for b in boxes.values())
+    assert misfit == 0  # with the size fitted, every lifted box's projection fits its rectangle
+    assert (report["vehicles"], report["found"], report["false_positives"]) == (n, n - misfit, 1 + misfit)
+    assert report["found_3d"] == within > 0
+    assert len(report["along_error_m"]) == n - misfit and np.allclose(report["along_error_m"], 0.0, atol=1e-6)
+    d = report["by_direction"]
+    assert d["parked"]["vehicles"] == 3 and d["away"]["vehicles"] == 7 and d["toward"]["vehicles"] == n - 10
+    # above the threshold only: at 0.95 nothing is found and nothing is a false positive
+    high = demo_real.real_2d_report(tmp_path, threshold=0.95)
+    assert (high["found"], high["false_positives"], high["found_3d"]) == (0, 0, 0)
