@@ -31,5 +31,8 @@ schedule:
   step_epochs: [2]
   early_stop_patience: 4
   cpu_bf16: auto
-eval: {K: 64, score_threshold: 0.05, one_class_per_peak: true}
+# predict_threshold: the operating point `centerloc3d predict` uses by default (0.2, chosen on our three real
+# frames with hand-drawn boxes: at 0.3-0.4 it misses real cars that score 0.2-0.3, below 0.1 false positives rise;
+# README, "Synthetic-to-real"); score_threshold stays low for AP
+eval: {K: 64, score_threshold: 0.05, one_class_per_peak: true, predict_threshold: 0.2}
 log: {tensorboard: true, images: 2}

@@ -2,9 +2,10 @@
 
 Each car's rectangle is lifted (``centerloc3d data lift``'s least-squares box standing on the road) with the
 mean car of the size priors scaled by s, for s from 0.72 to 1.28 in steps of 0.02; the s whose projection fits
-the rectangle best is the car's apparent scale (:func:`centerloc3d.annotate.lift.apparent_scale`). Printed: one row per car (world x, y of the lifted box, s, the fit's
-rms in px against the mean car's) and the median s per carriageway of the scene. A median far from 1 on one side
-of the road only says that the calibration shrinks (or stretches) that side: see ``size_scale`` of a carriageway (centerloc3d.scene.Carriageway).
+the rectangle best is the car's apparent scale (:func:`centerloc3d.annotate.lift.apparent_scale`). Printed: one
+row per car (world x, y of the lifted box, s, the fit's rms in px against the mean car's) and the median s per
+carriageway of the scene. A median on one side of the road far from the other side's says that the calibration
+shrinks (or stretches) that side: see ``size_scale`` of a carriageway (:class:`centerloc3d.scene.Carriageway`).
 
     .venv/bin/python scripts/apparent_size.py                     # scene A's real frames (the defaults)
     .venv/bin/python scripts/apparent_size.py --boxes B.yaml --calib C.xml --scene S.yaml

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from demo import ROOT, headline, sh  # noqa: E402  (scripts/ is not a package)
@@ -32,7 +33,9 @@ REAL = ROOT.parent / "shared" / "reference"
 TRAIN_SEED, TEST_SEED = 0, 1000
 TRAIN_FRAMES, TEST_FRAMES = 1000, 60
 RENDER_SCALE = 0.5
-PREDICT_THRESHOLD = 0.3  # score threshold of the predictions drawn on the real frames and of the pseudo-labels
+# the operating point of the predictions on the real frames: configs/demo_real.yaml's eval.predict_threshold
+PREDICT_THRESHOLD = float(yaml.safe_load(CONFIG.read_text())["eval"]["predict_threshold"])
+PSEUDO_THRESHOLD = 0.3  # least score of a pseudo-label (confident detections only)
 PSEUDO_WEIGHT = 0.25  # share of the round-1 training draws that are pseudo-labelled real frames
 
 
@@ -252,12 +255,13 @@ def print_real_2d(boxes: dict) -> None:
           f"(score >= {boxes.get('threshold', PREDICT_THRESHOLD)}); per frame: " + ", ".join(
               f"{k[-6:]} {v['found']}/{v['vehicles']} ({v['false_positives']} FP)" for k, v in boxes["frames"].items()))
     err = np.asarray(boxes["along_error_m"])
-    print(f"   in 3D, against the hand boxes lifted to 3D (data lift --fit-scale; a proxy for real labels): {boxes['found_3d']} of "
-          f"{boxes['vehicles_within']} vehicles within {boxes['within']:.0f} m at 3D IoU >= 0.5 (toward "
-          f"{d['toward']['found_3d']} of {d['toward']['vehicles_within']}, away {d['away']['found_3d']} of "
-          f"{d['away']['vehicles_within']}, parked {d['parked']['found_3d']} of {d['parked']['vehicles_within']}); position along the road of the {len(err)} found in 2D: "
-          + (f"median error {np.median(err):+.2f} m, median |error| {np.median(np.abs(err)):.2f} m" if len(err) else "none")
-          + "; per frame: " + ", ".join(f"{k[-6:]} {v['found_3d']}/{v['vehicles_within']}" for k, v in boxes["frames"].items()))
+    ways = ", ".join(f"{w} {d[w]['found_3d']} of {d[w]['vehicles_within']}" for w in ("toward", "away", "parked"))
+    errors = (f"median error {np.median(err):+.2f} m, median |error| {np.median(np.abs(err)):.2f} m" if len(err)
+              else "none")
+    print(f"   in 3D, against the hand boxes lifted to 3D (data lift --fit-scale; a proxy for real labels): "
+          f"{boxes['found_3d']} of {boxes['vehicles_within']} vehicles within {boxes['within']:.0f} m at 3D IoU >= 0.5 "
+          f"({ways}); position along the road of the {len(err)} found in 2D: {errors}; per frame: "
+          + ", ".join(f"{k[-6:]} {v['found_3d']}/{v['vehicles_within']}" for k, v in boxes["frames"].items()))
 
 
 def real_report(title: str, metrics_file: Path, predictions: Path) -> dict:
@@ -368,7 +372,7 @@ def main(argv=None) -> int:
         for f in unlabelled_real_frames():
             (pseudo_in / f.name).write_bytes(f.read_bytes())
         sh(bindir / "centerloc3d", "pseudo-label", "--checkpoint", best, "--calib", calib, pseudo_in,
-           "--out", OUT / "pseudo", "--score-threshold", PREDICT_THRESHOLD, "--road-scene", scene)
+           "--out", OUT / "pseudo", "--score-threshold", PSEUDO_THRESHOLD, "--road-scene", scene)
         real_source, round1_name = OUT / "pseudo", "round 1 (+ pseudo-labels)"
     if args.lift_frames or not args.no_pseudo:
         round1 = OUT / "train"

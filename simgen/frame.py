@@ -8,7 +8,11 @@ With ``background.plate`` only the vehicles are rendered and composited over
 the real plate (:mod:`simgen.background`) instead of the synthetic world and
 sky; with ``background.road_mask`` the traffic keeps only vehicles on road
 pixels (:func:`simgen.traffic.on_road`). Camera effects and labels are the same
-in both modes.
+in both modes. A plate's ``background.parked`` vehicles are labelled in every
+frame and rendered as plain boxes into the depth and instance passes only
+(:func:`hide_parked` lets the plate show them); the edge pixels of a traffic
+vehicle in front of one blend with the box's flat colour, and with
+``appearance.shadows`` the boxes cast the renderer's shadows too.
 """
 from __future__ import annotations
 

@@ -10,7 +10,8 @@ def add_parser(sub) -> None:
     add_camera_arguments(p)
     p.add_argument("--out", required=True, help="output folder (an SVLD-3D root LabelImg-3D opens)")
     p.add_argument("--score-threshold", type=float, default=None, help="drop detections below this score "
-                                                                       "(default: the checkpoint's eval setting)")
+                                                                       "(default: the checkpoint's eval.predict_threshold, its "
+                                                                       "operating point, else its eval.score_threshold)")
     p.add_argument("--K", type=int, default=None, help="at most K detections per frame (default: the checkpoint's)")
     p.add_argument("--stride", type=int, default=1, help="every N-th frame (or image of a folder)")
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")

@@ -115,7 +115,10 @@ class ScheduleSection:
 @dataclass(frozen=True)
 class EvalSection:
     K: int = field(default=100, metadata=spec(ge=1))
-    score_threshold: float = field(default=0.1, metadata=spec(ge=0, le=1))
+    score_threshold: float = field(default=0.1, metadata=spec(ge=0, le=1, doc=(
+        "least score decoded for evaluation (AP is computed over the ranked detections: keep it low)")))
+    predict_threshold: float | None = field(default=None, metadata=spec(ge=0, le=1, doc=(
+        "the model's operating point: the least score 'centerloc3d predict' keeps by default (None: score_threshold)")))
     one_class_per_peak: bool = field(default=False, metadata=spec(doc=(
         "decode peaks on each cell's best class and keep that class alone (False: peaks per class, CenterNet's)")))
     region: tuple[float, ...] | None = field(default=None, metadata=spec(gt=0, length=2, doc="(D_ry, D_rx) m; default: the scenes'"))

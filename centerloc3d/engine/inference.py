@@ -61,14 +61,17 @@ class Predictor:
 
     @classmethod
     def from_checkpoint(cls, checkpoint, device="cpu", runtime: str = "torch", onnx=None, dynamic_batch: bool = False,
-                        spin: bool = False, threads: int | None = None, **overrides) -> "Predictor":
+                        spin: bool = False, threads: int | None = None, operating_point: bool = False,
+                        **overrides) -> "Predictor":
         """The Predictor of a checkpoint with its data and eval settings.
 
         ``runtime``: ``'torch'`` or ``'onnxruntime'`` (CPU; ``onnx``: an exported model of this checkpoint, float32
         or INT8 (``centerloc3d export --int8``), or None to export it into a cache file next to the checkpoint,
         ``dynamic_batch`` for batches of any size; ``threads``: its intra-op threads (None: one per core); ``spin``:
         whether they spin between calls, see :class:`~centerloc3d.engine.onnx_export.OnnxRuntimeRunner`: off by
-        default, spinning they slow the Predictor's own preprocessing and decoding (torch) down, measured 2-20x).
+        default, spinning they slow the Predictor's own preprocessing and decoding (torch) down, measured 2-20x);
+        ``operating_point``: the score threshold is the config's ``eval.predict_threshold`` where it has one (the
+        model's operating point, for predictions) instead of ``eval.score_threshold`` (for evaluation).
         """
         from .onnx_export import check_runtime
 
@@ -78,7 +81,9 @@ class Predictor:
         data, ev = cfg.get("data", {}), cfg.get("eval", {})
         kw = dict(input_size=tuple(data.get("input_size", (512, 512))), resize=data.get("resize", "letterbox"),
                   crop=None if data.get("crop") is None else tuple(data["crop"]),
-                  K=ev.get("K", 100), score_threshold=ev.get("score_threshold", 0.1),
+                  K=ev.get("K", 100), score_threshold=(ev["predict_threshold"] if operating_point
+                                                       and ev.get("predict_threshold") is not None
+                                                       else ev.get("score_threshold", 0.1)),
                   one_class_per_peak=bool(ev.get("one_class_per_peak", False)))
         kw.update({k: v for k, v in overrides.items() if v is not None})
         if runtime == "onnxruntime":

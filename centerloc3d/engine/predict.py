@@ -525,9 +525,10 @@ def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str =
 
     if runtime == "onnxruntime":
         return Predictor.from_checkpoint(checkpoint, device=device, runtime=runtime, onnx=onnx, dynamic_batch=batch > 1,
-                                         K=K, score_threshold=score_threshold)
+                                         K=K, score_threshold=score_threshold, operating_point=True)
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
-    return Predictor.from_checkpoint(checkpoint, device=dev, runtime=runtime, K=K, score_threshold=score_threshold)
+    return Predictor.from_checkpoint(checkpoint, device=dev, runtime=runtime, K=K, score_threshold=score_threshold,
+                                     operating_point=True)
 
 
 # --------------------------------------------------------------------------- the job
@@ -557,7 +558,8 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
         max_frames: at most this many frames.
         video_out: for a video input, write ``annotated.mp4``; False writes ``vis/{frame}.jpg`` instead.
         progress: a tqdm bar (folders and videos).
-        score_threshold, K: decoding settings (default: the checkpoint's ``eval`` section).
+        score_threshold, K: decoding settings (default: the checkpoint's ``eval`` section; the threshold: its
+            ``predict_threshold``, the model's operating point, where it has one, else its ``score_threshold``).
         device: torch device (default: CUDA when present, else CPU).
         brno_json: for a video, also write this BrnoCompSpeed system output file
             (:class:`BrnoSystemWriter`: the camera, every detection as its own one-frame car; untracked).

@@ -309,3 +309,31 @@ def test_cli_sequential_flag_gives_the_same_detections(trained, tmp_path):
         assert r.stdout.startswith("predicted 3 frames (video), 15 detections")
         jsonl.append((out / "detections.jsonl").read_bytes())
     assert jsonl[0] == jsonl[1]
+
+
+def test_predict_keeps_the_checkpoints_operating_point_and_eval_its_score_threshold(trained, tmp_path):
+    """A checkpoint whose config has eval.predict_threshold: predict's default threshold is it (every detection at
+    least that score), evaluation's stays eval.score_threshold; an explicit --score-threshold wins."""
+    import torch
+
+    from centerloc3d.engine.checkpoint import save_checkpoint
+    from centerloc3d.engine.inference import Predictor
+
+    state = torch.load(trained.ckpt, map_location="cpu", weights_only=True)
+    low = Predictor.from_checkpoint(trained.ckpt)
+    scores = np.sort(np.concatenate([d.score for d in (low([cv2.imread(str(p))[..., ::-1]], [trained.camera.P])[0]
+                                                         for p in trained.images)]))
+    operating = float(np.round(scores[len(scores) // 2], 6))  # the median score of the low-threshold detections
+    state["config"]["eval"] = {**state["config"].get("eval", {}), "predict_threshold": operating}
+    ckpt = tmp_path / "operating.pt"
+    save_checkpoint(ckpt, state)
+    assert Predictor.from_checkpoint(ckpt).score_threshold == low.score_threshold < operating
+    assert Predictor.from_checkpoint(ckpt, operating_point=True).score_threshold == operating
+    out = tmp_path / "out"
+    r = cli("predict", "--checkpoint", ckpt, "--calib", trained.calib, trained.root / "JPEGImages", "--out", out, "--K", 64)
+    assert r.returncode == 0, r.stderr
+    kept = [rec["score"] for rec in read_jsonl(out / "detections.jsonl")]
+    assert kept and min(kept) >= operating and len(kept) == int(np.sum(scores >= operating))
+    r = cli("predict", "--checkpoint", ckpt, "--calib", trained.calib, trained.root / "JPEGImages", "--out",
+            tmp_path / "all", "--K", 64, "--score-threshold", 0)
+    assert len(read_jsonl(tmp_path / "all" / "detections.jsonl")) > len(kept)
