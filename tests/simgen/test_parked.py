@@ -94,3 +94,12 @@ def test_parked_dataset_passes_the_checks(tmp_path, parked_scene):
     report = check_dataset(out)
     assert report.ok, report.errors[:5]
     assert report.max_reprojection_px < 1e-3
+
+
+def test_a_bad_parked_vehicle_is_refused_naming_its_field(parked_scene):
+    for bad, message in (("dims: [4.4, 1.8, 1.5]", "dims: [0, 1.8, 1.5]"), ("type: Car", "type: Van")):
+        path = parked_scene.parent / "bad_parked.yaml"
+        path.write_text(parked_scene.read_text().replace(bad, message))
+        field = "dims\\[0\\]" if "dims" in bad else "type"
+        with pytest.raises(ConfigError, match=rf"background\.parked\[0\]\.{field}"):
+            load_scene(path)
