@@ -23,12 +23,12 @@ loss:
   class_weights: [1.0, 8.0, 3.0]  # Car, Truck, Bus
 augment: {enabled: true, color_jitter: 0.3, hue: 5, flip: 0.0, perspective: 0.0}
 schedule:
-  epochs: 3
+  epochs: 4  # 3 before: on the val split AP3D@0.5 0.411 -> 0.480 (bfloat16 runs/dr-scale vs runs/dr-e4, README)
   frozen_epochs: 0
   batch_size: 8
   lr: 1.0e-3
   lr_schedule: step
-  step_epochs: [2]
+  step_epochs: [3]
   early_stop_patience: 4
   cpu_bf16: auto
 # predict_threshold: the operating point `centerloc3d predict` uses by default (0.2, chosen on our three real
