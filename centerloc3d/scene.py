@@ -109,6 +109,14 @@ class RoadSection:
         """The carriageway whose centre line is nearest to world ``x`` (m across the road)."""
         return min(self.carriageways, key=lambda c: abs(x - (c.offset + 0.5 * c.lanes * self.lane_width)))
 
+    def direction_at(self, x: float) -> str:
+        """``'toward'`` / ``'away'``: the direction of travel of :meth:`carriageway_at` ``x``; ``'parked'`` where ``x``
+        lies off the road and its shoulders (a vehicle standing beside the road)."""
+        lo, hi = self.extent_x
+        if not lo - self.shoulder <= x <= hi + self.shoulder:
+            return "parked"
+        return self.carriageway_at(x).direction
+
     def lane_centers(self) -> list[tuple[float, int]]:
         """``(x_centre, direction)`` of every lane, direction +1 away (+y), -1 toward."""
         out = []

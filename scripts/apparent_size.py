@@ -37,7 +37,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     camera = read_calibration(args.calib, tuple(args.image_size))
     road = load_scene(args.scene).road
-    lo, hi = road.extent_x
     mean = np.array([p.truncated_mean for p in SIZE_PRIORS["Car"]])
     groups: dict[str, list[float]] = {}
     print("frame                      x (m)   y (m)   scale   rms (px)   rms at 1.0")
@@ -47,8 +46,8 @@ def main(argv=None) -> int:
             s, centre, _, rms = apparent_scale(camera, rect, mean)
             rms1 = lift_rectangle(camera, rect, mean)[2]
             x = float(centre[0])
-            way = ("off the road" if not lo - road.shoulder <= x <= hi + road.shoulder
-                   else f"{road.carriageway_at(x).direction} carriageway")
+            direction = road.direction_at(x)
+            way = "off the road" if direction == "parked" else f"{direction} carriageway"
             groups.setdefault(way, []).append(s)
             print(f"{frame:24s} {x:7.1f} {centre[1]:7.1f}   {s:5.2f}   {rms:7.1f}   {rms1:9.1f}   {way}")
     for way, s in groups.items():

@@ -164,7 +164,7 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
     """Vehicles found and detections on nothing in the real frames with hand-drawn 2D boxes (BOXES_2D), by
     :func:`centerloc3d.metrics.hand_boxes.match_hand_boxes` (a detection's rectangle: around its projected 3D box),
     per frame and per direction of travel (``toward`` / ``away``: the scene's carriageway nearest to the lifted box;
-    ``parked``: off the road and its shoulders, the parked red car).
+    ``parked``: off the road and its shoulders, the parked red car; :meth:`RoadSection.direction_at`).
 
     In 3D, against the hand boxes lifted to road-aligned boxes (``centerloc3d data lift --fit-scale``: a car's mean
     size scaled to fit its rectangle, as official labels fit boxes to the image; the one official label is 0.13 m
@@ -197,10 +197,8 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
         det_boxes = boxes_from_vertices(np.stack([o.vertex3d for o in dets])) if dets else np.zeros((0, 7))
         matched = dict(m["pairs"])
         frame_out = {k: m[k] for k in ("vehicles", "found", "false_positives")} | {"vehicles_within": 0, "found_3d": 0}
-        lo, hi = road.extent_x
         for k, x in enumerate(lifted[:, 0]):
-            d = out["by_direction"]["parked" if not lo - road.shoulder <= x <= hi + road.shoulder
-                                    else road.carriageway_at(x).direction]
+            d = out["by_direction"][road.direction_at(x)]
             d["vehicles"] += 1
             d["found"] += int(k in matched)
             within = lifted[k, 1] <= along
@@ -222,14 +220,15 @@ def labelled_by_direction(predictions: Path, gt_root: Path, along: float = 120.0
     """Recall at 2D IoU >= ``iou`` (rectangles around the projected 3D boxes, detections at the demo's threshold) of
     the labelled vehicles of ``gt_root`` within ``along`` m, per direction of travel of the carriageway nearest to
     each vehicle: the synthetic counterpart of :func:`real_2d_report`'s split."""
+    from centerloc3d.geometry import box_2d
     from centerloc3d.io.files import resolve_in_root
     from centerloc3d.io.svld3d import read_annotation, read_calibration
     from centerloc3d.metrics.iou import iou2d
     from centerloc3d.scene import load_scene
 
     road = load_scene(SCENE).road
-    out = {d: {"vehicles": 0, "found": 0} for d in ("toward", "away")}
-    xywh = lambda r: np.array([[x1, y1, x2 - x1, y2 - y1] for x1, y1, x2, y2 in r]).reshape(-1, 4)  # noqa: E731
+    out = {d: {"vehicles": 0, "found": 0} for d in ("toward", "away", "parked")}
+    xywh = lambda objs: box_2d(np.stack([camera.project(o.vertex3d) for o in objs])).reshape(-1, 4)  # noqa: E731
     for xml in sorted((gt_root / "Annotations").glob("*.xml")):
         truth = read_annotation(xml)
         camera = read_calibration(resolve_in_root(truth.calibfile, gt_root, "Calib", source=xml, field="calibfile",
@@ -237,10 +236,9 @@ def labelled_by_direction(predictions: Path, gt_root: Path, along: float = 120.0
         gt = [o for o in truth.objects if o.vertex3d.mean(0)[1] <= along]
         dets = [o for o in read_annotation(predictions / "Annotations" / xml.name).objects
                 if float(o.extra.get("score", 0)) >= threshold]
-        best = (iou2d(xywh([_projected_rect(camera, o) for o in gt]), xywh([_projected_rect(camera, o) for o in dets])).max(1)
-                if gt and dets else np.zeros(len(gt)))
+        best = iou2d(xywh(gt), xywh(dets)).max(1) if gt and dets else np.zeros(len(gt))
         for o, b in zip(gt, best):
-            direction = road.carriageway_at(o.vertex3d.mean(0)[0]).direction
+            direction = road.direction_at(o.vertex3d.mean(0)[0])
             out[direction]["vehicles"] += 1
             out[direction]["found"] += int(b >= iou)
     return out

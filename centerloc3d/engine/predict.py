@@ -657,7 +657,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
                 except KeyboardInterrupt:  # Ctrl-C on a long video: keep (and close properly) what is done
                     interrupted = True
                     pending.clear()
-                if sink is not None:
+                if sink is not None:  # before the stack unwinds: the video file is registered on it lazily
                     sink.close()  # every frame handed over is written, then the files are closed
             except BaseException:
                 if sink is not None:  # after an error: the frames not written yet are dropped, the error propagates

@@ -41,19 +41,18 @@ def match_hand_boxes(detections, scores, vehicles, ignore=(), iou: float = 0.5, 
         raise ValueError(f"{len(scores)} scores for {len(det)} detections")
     with_vehicles = iou2d(det, veh) if len(veh) and len(det) else np.zeros((len(det), len(veh)))
     with_ignore = iou2d(det, ign) if len(ign) and len(det) else np.zeros((len(det), len(ign)))
-    found: list[int] = []
-    pairs: list[tuple[int, int]] = []
+    pairs: list[tuple[int, int]] = []  # (vehicle, detection) as found
     false_positives = 0
     for i in np.argsort(-scores, kind="stable"):
+        found = [k for k, _ in pairs]
         free = [k for k in range(len(veh)) if k not in found]
         best = max(free, key=lambda k: with_vehicles[i, k], default=None)
         if best is not None and with_vehicles[i, best] >= iou:
-            found.append(best)
             pairs.append((int(best), int(i)))
         elif not (np.any(with_ignore[i] >= ignore_iou) or any(with_vehicles[i, k] >= iou for k in found)):
             false_positives += 1
-    return {"vehicles": len(veh), "found": len(found), "false_positives": false_positives, "found_index": sorted(found),
-            "pairs": pairs}
+    return {"vehicles": len(veh), "found": len(pairs), "false_positives": false_positives,
+            "found_index": sorted(k for k, _ in pairs), "pairs": pairs}
 
 
 def read_hand_boxes(path) -> dict:

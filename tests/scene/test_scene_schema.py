@@ -131,3 +131,14 @@ def test_carriageway_at_picks_the_nearest_centre_line():
     for x, direction in ((0.0, "toward"), (8.46, "toward"), (15.34, "toward"), (15.35, "away"), (22.23, "away"),
                          (40.0, "away")):
         assert road.carriageway_at(x).direction == direction, x
+
+
+def test_direction_at_is_parked_off_the_road_and_its_shoulders():
+    """The same road with 1 m shoulders: the driveable road spans 3.24-25.71 m, so 2.24-26.71 m has a direction."""
+    from centerloc3d.scene import Carriageway, RoadSection
+
+    road = RoadSection(carriageways=(Carriageway(3, "toward", 3.24), Carriageway(2, "away", 18.75)), lane_width=3.48,
+                       shoulder=1.0)
+    for x, direction in ((0.06, "parked"), (2.23, "parked"), (2.25, "toward"), (15.35, "away"), (26.70, "away"),
+                         (26.72, "parked"), (40.0, "parked")):
+        assert road.direction_at(x) == direction, x
