@@ -33,8 +33,12 @@
 #   side of the road by ~15 %, and real vehicles there look smaller than their true size says. Our hand boxes of
 #   the real frames agree: fitting each car's rectangle with `data lift`'s box scaled by s
 #   (`scripts/apparent_size.py`) gives a median s of 0.90 on the near carriageway (16 cars) and 0.80 on the far
-#   one (6 cars), 0.89 of the near ones. So the far carriageway draws its vehicles at size_scale 0.85 (the
-#   lane-width ratio): they look as the real ones do, and are labelled as they look.
+#   one (6 cars), 0.89 of the near ones; the official labels of the far side (DATA2021_val_excerpt.txt) are 0.78
+#   of the prior's mean length. Part of the near 0.90 is the lift's own shrink (a box fitted to the silhouette of a
+#   generated car is 0.89-0.98 of its tight box, scripts/lift_bias.py). The carriageways draw their vehicles at
+#   size_scale 0.9 (near) and 0.8 (far), the measured medians: chosen on our three real frames (README,
+#   "Smaller cars in the view"; two seeds each against 0.85 on the far side only: 12 and 12 of 16 real cars within
+#   120 m at 3D IoU >= 0.5 against the lifted hand boxes, against 8 and 9, and the official car matched in both).
 # Road mask: BrnoCompSpeed's video_mask (real_frames_sceneA/brno_session0_center_video_mask.png) is its speed
 # measurement zone: the near carriageway only, up to y ~ 80 m. It would drop every far-carriageway vehicle and a
 # third of the 120 m region, so it is NOT used; vehicles stay on the fitted lanes.
@@ -59,8 +63,8 @@ region: {along: 120, across: 25}
 road:
   lane_width: 3.48
   carriageways:
-    - {lanes: 3, direction: toward, offset: 3.24}
-    - {lanes: 2, direction: away, offset: 18.75, size_scale: 0.85}
+    - {lanes: 3, direction: toward, offset: 3.24, size_scale: 0.9}
+    - {lanes: 2, direction: away, offset: 18.75, size_scale: 0.8}
   shoulder: 1.0
 traffic: {vehicles: [6, 16], congestion: [0.0, 0.4], style: detailed, lateral_std: 0.15}
 # overcast: light mostly from the sky (roofs, bonnets and windscreens brighter than the sides), a soft dark

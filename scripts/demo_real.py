@@ -153,6 +153,26 @@ def real_predictions(bindir: Path, checkpoint: Path, out: Path) -> None:
 BOXES_2D = ROOT / "scenes" / "labels" / "A_real_frames_2d.yaml"  # hand-drawn boxes of real frames (not a scene)
 
 
+OFFICIAL_EXCERPT = REAL / "svld3d" / "DATA2021_val_excerpt.txt"  # official labels of 5 val frames of this camera
+
+
+def official_car_sizes(road, camera, excerpt: Path = OFFICIAL_EXCERPT) -> dict | None:
+    """``{direction: (l, w, h)}``: the mean size (m) of the official Car labels of ``excerpt`` (an official
+    ``DATA2021_*.txt`` list of this camera) per direction of travel (``toward`` / ``away`` / ``parked``,
+    :meth:`RoadSection.direction_at` of the label's base point on the road); None without the file."""
+    from centerloc3d.io.svld3d import read_flat_list
+
+    if not excerpt.is_file():
+        return None
+    sizes: dict[str, list] = {}
+    for _, _, objects in read_flat_list(excerpt):
+        for o in objects:
+            if o.type == "Car":
+                foot = camera.backproject(np.asarray(o.base_point, dtype=np.float64)[None], 0.0)[0]
+                sizes.setdefault(road.direction_at(foot[0]), []).append(o.dims)
+    return {d: [float(x) for x in np.mean(v, axis=0)] for d, v in sizes.items()}
+
+
 def _projected_rect(camera, obj) -> tuple:
     """``(x1, y1, x2, y2)``: the rectangle around the projection of a detection's 3D box (its ``vertex3d``): what the
     3D output says in the image (the regressed vertices, ``vertex2d``, are a separate head and can disagree)."""
@@ -170,7 +190,10 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
     size scaled to fit its rectangle, as official labels fit boxes to the image; the one official label is 0.13 m
     from its lifted box): ``found_3d``, the vehicles within ``along`` m whose detection (the one that found it in 2D)
     has 3D IoU >= 0.5 with the lifted box, and ``along_error_m``, that detection's position along the road minus the
-    lifted box's (m), for every vehicle found in 2D. A proxy for real 3D labels, as good as a by-eye rectangle.
+    lifted box's (m), for every vehicle found in 2D. A proxy for real 3D labels, as good as a by-eye rectangle, and
+    biased: lifted from exact silhouettes of generated cars it is 0.1-0.3 m too far and 0.89-0.98 too small
+    (``scripts/lift_bias.py``). So ``found_3d_official`` counts the same against a second proxy: each car lifted with
+    the mean size of the official labels of its carriageway (:func:`official_car_sizes`; -1 without them).
     """
     from centerloc3d.annotate.lift import lift_frame
     from centerloc3d.geometry import boxes_from_vertices
@@ -181,8 +204,9 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
 
     road = load_scene(SCENE).road
     camera = read_calibration(official_calibration(), (1920, 1080))
+    official = official_car_sizes(road, camera)
     out = {"frames": {}, "vehicles": 0, "found": 0, "false_positives": 0, "within": along, "vehicles_within": 0,
-           "found_3d": 0, "along_error_m": [],
+           "found_3d": 0, "found_3d_official": 0 if official else -1, "within_official": 0, "official_sizes": official, "along_error_m": [],
            "by_direction": {d: {"vehicles": 0, "found": 0, "vehicles_within": 0, "found_3d": 0}
                             for d in ("toward", "away", "parked")}}
     for frame, boxes in read_hand_boxes(BOXES_2D).items():
@@ -195,6 +219,11 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
         lifted = boxes_from_vertices(np.stack([o.vertex3d for o in lift_frame(camera, boxes["vehicles"], boxes["types"],
                                                                              fit_scale=True)]))
         det_boxes = boxes_from_vertices(np.stack([o.vertex3d for o in dets])) if dets else np.zeros((0, 7))
+        if official:
+            sizes = [official.get(road.direction_at(b[0])) if t == "Car" else None
+                     for b, t in zip(lifted, boxes["types"])]
+            lifted_official = boxes_from_vertices(np.stack([o.vertex3d for o in lift_frame(
+                camera, boxes["vehicles"], boxes["types"], dims=sizes)]))
         matched = dict(m["pairs"])
         frame_out = {k: m[k] for k in ("vehicles", "found", "false_positives")} | {"vehicles_within": 0, "found_3d": 0}
         for k, x in enumerate(lifted[:, 0]):
@@ -208,6 +237,11 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
             for tally in (d, frame_out):
                 tally["vehicles_within"] += int(within)
                 tally["found_3d"] += int(within and hit)
+            if official and lifted_official[k, 1] <= along:
+                out["within_official"] += 1
+                j = matched.get(k)
+                out["found_3d_official"] += int(j is not None and iou3d(lifted_official[k:k + 1],
+                                                                        det_boxes[j:j + 1])[0, 0] >= 0.5)
         out["frames"][frame] = frame_out
         for k in ("vehicles", "found", "false_positives", "vehicles_within", "found_3d"):
             out[k] += frame_out[k]
@@ -260,6 +294,11 @@ def print_real_2d(boxes: dict) -> None:
           f"{boxes['found_3d']} of {boxes['vehicles_within']} vehicles within {boxes['within']:.0f} m at 3D IoU >= 0.5 "
           f"({ways}); position along the road of the {len(err)} found in 2D: {errors}; per frame: "
           + ", ".join(f"{k[-6:]} {v['found_3d']}/{v['vehicles_within']}" for k, v in boxes["frames"].items()))
+    if boxes.get("official_sizes"):
+        sizes = ", ".join(f"{d} {'x'.join(f'{v:.2f}' for v in s)}" for d, s in sorted(boxes["official_sizes"].items()))
+        print(f"   in 3D, against the hand boxes lifted with the official labels' mean car size of their carriageway "
+              f"({OFFICIAL_EXCERPT.name}: {sizes} m): {boxes['found_3d_official']} of {boxes['within_official']} "
+              f"vehicles within {boxes['within']:.0f} m at 3D IoU >= 0.5")
 
 
 def real_report(title: str, metrics_file: Path, predictions: Path) -> dict:

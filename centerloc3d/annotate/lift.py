@@ -97,7 +97,7 @@ def apparent_scale(camera, rect, dims, scales=CAR_SCALES) -> tuple[float, np.nda
     return s, centre, size, rms
 
 
-def lift_frame(camera, vehicles, types, fit_scale: bool = False) -> list:
+def lift_frame(camera, vehicles, types, fit_scale: bool = False, dims=None) -> list:
     """Official labels (:class:`~centerloc3d.io.svld3d.ObjectLabel`) of one frame's drawn rectangles.
 
     Args:
@@ -105,6 +105,8 @@ def lift_frame(camera, vehicles, types, fit_scale: bool = False) -> list:
         vehicles: ``(M, 4)`` rectangles (px).
         types: ``M`` type names (``Car`` / ``Truck`` / ``Bus``).
         fit_scale: scale each car's mean size by its :func:`apparent_scale` (see the module doc).
+        dims: None, or ``M`` entries, each None or the ``(l, w, h)`` (m) that vehicle's box takes as it is (no
+            scale or length fitted): e.g. the mean size of the official labels where it stands.
 
     Each label's ``extra`` carries ``lift_rms`` (px): how well the box's projection fits the rectangle.
     """
@@ -114,21 +116,27 @@ def lift_frame(camera, vehicles, types, fit_scale: bool = False) -> list:
     from ..io.svld3d import ObjectLabel
     from ..io.official_export import veh_angle
 
+    rects = np.asarray(vehicles, dtype=np.float64).reshape(-1, 4)
+    given = [None] * len(rects) if dims is None else list(dims)
+    if len(given) != len(rects):
+        raise ValueError(f"dims: {len(given)} entries for {len(rects)} rectangles")
     labels = []
-    for rect, name in zip(np.asarray(vehicles, dtype=np.float64).reshape(-1, 4), types):
+    for rect, name, fixed in zip(rects, types, given):
         prior = SIZE_PRIORS[name]
-        dims = [p.truncated_mean for p in prior]
+        size = [p.truncated_mean for p in prior] if fixed is None else np.asarray(fixed, dtype=np.float64)
         # a car's length is the mean (a rectangle pins it poorly: +-1 m for +-5 px); a truck's or bus's, from 5 to
         # 20 m, is refined within its prior
         length_range = None if name == "Car" else (prior[0].low, prior[0].high)
-        if fit_scale and name == "Car":
-            _, centre, dims, rms = apparent_scale(camera, rect, dims)
+        if fixed is not None:
+            centre, size, rms = lift_rectangle(camera, rect, size)
+        elif fit_scale and name == "Car":
+            _, centre, size, rms = apparent_scale(camera, rect, size)
         else:
-            centre, dims, rms = lift_rectangle(camera, rect, dims, length_range)
-        v3 = box_vertices(centre, dims, 0.0)
+            centre, size, rms = lift_rectangle(camera, rect, size, length_range)
+        v3 = box_vertices(centre, size, 0.0)
         v2 = project_points(camera.P, v3)
         perspective = str(perspective_from_center(centre))
-        label = ObjectLabel(type=name, bbox2d=box_2d(v2, camera.image_size), vertex2d=v2, dims=dims,
+        label = ObjectLabel(type=name, bbox2d=box_2d(v2, camera.image_size), vertex2d=v2, dims=size,
                             perspective=perspective, base_point=v2[1].copy(), vertex3d=v3,
                             centroid2d=projected_center(camera.P, v3), extra={"lift_rms": f"{rms:.2f}"})
         label.angle = veh_angle(label)

@@ -79,6 +79,16 @@ def test_bad_rectangles_are_refused(camera):
         lift_rectangle(camera, [100, 0, 150, 2], [4.4, 1.8, 1.5])
 
 
+def test_given_sizes_are_kept_and_must_be_one_per_rectangle(camera):
+    dims = np.array([3.6, 1.7, 1.3])
+    rect = rectangle_of(camera, [8.0, 50.0, 0.65], dims)
+    (label,) = lift_frame(camera, [rect], ["Car"], fit_scale=True, dims=[dims])
+    assert np.allclose(label.dims, dims)
+    assert np.allclose(label.vertex3d.mean(0), [8.0, 50.0, 0.65], atol=1e-4)  # its own rectangle lifts back exactly
+    with pytest.raises(ValueError, match="dims: 2 entries for 1 rectangles"):
+        lift_frame(camera, [rect], ["Car"], dims=[dims, dims])
+
+
 def test_the_official_car_from_its_hand_drawn_box(reference_dir):
     """scenes/labels/A_real_frames_2d.yaml's box of the one labelled car of the real SVLD-3D frame lifts to within
     0.5 m of its official 3D label, 102 m away."""

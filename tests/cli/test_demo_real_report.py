@@ -61,3 +61,46 @@ def test_the_lifted_hand_boxes_as_detections_are_all_found_and_a_box_on_empty_ro
     # above the threshold only: at 0.95 nothing is found and nothing is a false positive
     high = demo_real.real_2d_report(tmp_path, threshold=0.95)
     assert (high["found"], high["false_positives"], high["found_3d"]) == (0, 0, 0)
+
+
+def test_the_official_car_sizes_per_carriageway_are_the_means_of_the_excerpts_labels(demo_real):
+    from centerloc3d.scene import load_scene
+
+    camera = read_calibration(demo_real.official_calibration(), (1920, 1080))
+    sizes = demo_real.official_car_sizes(load_scene(demo_real.SCENE).road, camera)
+    # by hand from DATA2021_val_excerpt.txt: the parked car is labelled 4.56 x 1.9 x 1.51 in all five frames; the
+    # near carriageway's four cars 3.9 / 4.5 / 4.74 / 4.13 m long, the far one's seven 3.3 / 3.7 / 3.68 / 3.03 /
+    # 3.23 / 3.5 / 3.44 m
+    assert np.allclose(sizes["parked"], [4.56, 1.9, 1.51])
+    assert sizes["toward"][0] == pytest.approx((3.9 + 4.5 + 4.74 + 4.13) / 4)
+    assert sizes["away"][0] == pytest.approx((3.3 + 3.7 + 3.68 + 3.03 + 3.23 + 3.5 + 3.44) / 7)
+    assert demo_real.official_car_sizes(load_scene(demo_real.SCENE).road, camera, Path("/nonexistent.txt")) is None
+
+
+def test_boxes_lifted_with_the_official_sizes_as_detections_are_all_found_against_that_proxy(tmp_path, demo_real):
+    from centerloc3d.geometry import boxes_from_vertices
+    from centerloc3d.scene import load_scene
+
+    road = load_scene(demo_real.SCENE).road
+    camera = read_calibration(demo_real.official_calibration(), (1920, 1080))
+    sizes = demo_real.official_car_sizes(road, camera)
+    (tmp_path / "Annotations").mkdir()
+    expected = within = 0
+    for frame, b in read_hand_boxes(demo_real.BOXES_2D).items():
+        fitted = boxes_from_vertices(np.stack([o.vertex3d for o in lift_frame(camera, b["vehicles"], b["types"],
+                                                                              fit_scale=True)]))
+        dims = [sizes[road.direction_at(x)] if t == "Car" else None for x, t in zip(fitted[:, 0], b["types"])]
+        dets = lift_frame(camera, b["vehicles"], b["types"], dims=dims)
+        for o, d, rect in zip(dets, dims, b["vehicles"]):
+            assert d is None or np.allclose(o.dims, d)  # the given size is kept as it is
+            o.extra["score"] = "0.9"
+            uv = camera.project(o.vertex3d)
+            near = o.vertex3d.mean(0)[1] <= 120.0
+            fits = iou2d(np.r_[rect[:2], rect[2:] - rect[:2]][None], np.r_[uv.min(0), uv.max(0) - uv.min(0)][None])[0, 0] >= 0.5
+            within += near
+            expected += near and fits
+        _write(tmp_path, frame, dets)
+    report = demo_real.real_2d_report(tmp_path)
+    # the detections ARE the second proxy's boxes: each one found in 2D within 120 m overlaps its box exactly
+    assert report["within_official"] == within >= 16
+    assert report["found_3d_official"] == expected >= 12
