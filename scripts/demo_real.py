@@ -206,7 +206,8 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
     camera = read_calibration(official_calibration(), (1920, 1080))
     official = official_car_sizes(road, camera)
     out = {"frames": {}, "vehicles": 0, "found": 0, "false_positives": 0, "within": along, "vehicles_within": 0,
-           "found_3d": 0, "found_3d_official": 0 if official else -1, "within_official": 0, "official_sizes": official, "along_error_m": [],
+           "found_3d": 0, "along_error_m": [],
+           "found_3d_official": 0 if official else -1, "within_official": 0, "official_sizes": official,
            "by_direction": {d: {"vehicles": 0, "found": 0, "vehicles_within": 0, "found_3d": 0}
                             for d in ("toward", "away", "parked")}}
     for frame, boxes in read_hand_boxes(BOXES_2D).items():
