@@ -13,9 +13,11 @@ the image border are left out (the silhouette of a partly hidden vehicle is
 not its rectangle).
 
 For the box-shaped style the silhouette is the projected box, and the lift
-returns the label (its error is the least-squares fit's, ~0); for shaped
-vehicles the error is the proxy's own bias, the same a by-eye rectangle of a
-real car of that shape carries.
+comes back close to the label (what remains: the car's own proportions
+against the scaled mean size's, and the 0.02 steps of ``fit_scale``); for
+shaped vehicles the error is the proxy's own bias, the one a by-eye rectangle
+of a real car of that shape carries. Instance ``k`` of a mask is the
+annotation's object ``k - 1`` (as :mod:`simgen` writes them).
 """
 from __future__ import annotations
 
