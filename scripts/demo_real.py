@@ -226,23 +226,25 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
             lifted_official = boxes_from_vertices(np.stack([o.vertex3d for o in lift_frame(
                 camera, boxes["vehicles"], boxes["types"], dims=sizes)]))
         matched = dict(m["pairs"])
+
+        def hit(truth, k):  # the detection that found vehicle k in 2D has 3D IoU >= 0.5 with truth[k]
+            j = matched.get(k)
+            return j is not None and iou3d(truth[k:k + 1], det_boxes[j:j + 1])[0, 0] >= 0.5
+
         frame_out = {k: m[k] for k in ("vehicles", "found", "false_positives")} | {"vehicles_within": 0, "found_3d": 0}
         for k, x in enumerate(lifted[:, 0]):
             d = out["by_direction"][road.direction_at(x)]
             d["vehicles"] += 1
             d["found"] += int(k in matched)
             within = lifted[k, 1] <= along
-            hit = k in matched and iou3d(lifted[k:k + 1], det_boxes[matched[k]:matched[k] + 1])[0, 0] >= 0.5
             if k in matched:
                 out["along_error_m"].append(float(det_boxes[matched[k], 1] - lifted[k, 1]))
             for tally in (d, frame_out):
                 tally["vehicles_within"] += int(within)
-                tally["found_3d"] += int(within and hit)
+                tally["found_3d"] += int(within and hit(lifted, k))
             if official and lifted_official[k, 1] <= along:
                 out["within_official"] += 1
-                j = matched.get(k)
-                out["found_3d_official"] += int(j is not None and iou3d(lifted_official[k:k + 1],
-                                                                        det_boxes[j:j + 1])[0, 0] >= 0.5)
+                out["found_3d_official"] += int(hit(lifted_official, k))
         out["frames"][frame] = frame_out
         for k in ("vehicles", "found", "false_positives", "vehicles_within", "found_3d"):
             out[k] += frame_out[k]
@@ -256,22 +258,23 @@ def labelled_by_direction(predictions: Path, gt_root: Path, along: float = 120.0
     the labelled vehicles of ``gt_root`` within ``along`` m, per direction of travel of the carriageway nearest to
     each vehicle: the synthetic counterpart of :func:`real_2d_report`'s split."""
     from centerloc3d.geometry import box_2d
-    from centerloc3d.io.files import resolve_in_root
-    from centerloc3d.io.svld3d import read_annotation, read_calibration
+    from centerloc3d.io.svld3d import annotation_cameras, read_annotation
     from centerloc3d.metrics.iou import iou2d
     from centerloc3d.scene import load_scene
 
+    def xywh(camera, objs):  # rectangles around the projected 3D boxes
+        return box_2d(np.stack([camera.project(o.vertex3d) for o in objs])).reshape(-1, 4)
+
     road = load_scene(SCENE).road
     out = {d: {"vehicles": 0, "found": 0} for d in ("toward", "away", "parked")}
-    xywh = lambda objs: box_2d(np.stack([camera.project(o.vertex3d) for o in objs])).reshape(-1, 4)  # noqa: E731
+    camera_of = annotation_cameras(gt_root)
     for xml in sorted((gt_root / "Annotations").glob("*.xml")):
         truth = read_annotation(xml)
-        camera = read_calibration(resolve_in_root(truth.calibfile, gt_root, "Calib", source=xml, field="calibfile",
-                                                  by_name=True), truth.size[:2])
+        camera = camera_of(truth)
         gt = [o for o in truth.objects if o.vertex3d.mean(0)[1] <= along]
         dets = [o for o in read_annotation(predictions / "Annotations" / xml.name).objects
                 if float(o.extra.get("score", 0)) >= threshold]
-        best = iou2d(xywh(gt), xywh(dets)).max(1) if gt and dets else np.zeros(len(gt))
+        best = iou2d(xywh(camera, gt), xywh(camera, dets)).max(1) if gt and dets else np.zeros(len(gt))
         for o, b in zip(gt, best):
             direction = road.direction_at(o.vertex3d.mean(0)[0])
             out[direction]["vehicles"] += 1

@@ -177,14 +177,14 @@ def max_yaw_deviation(length: float, width: float, lane_width: float) -> float:
     return math.asin(min(1.0, lane_width / 2 / half_diag)) - phi
 
 
-def _draft(traffic, lanes, lane_width, c, rng, size_scales=None):
+def _draft(traffic, lanes, lane_width, c, rng, size_scales):
     """One vehicle's random attributes (a fixed number of draws) and its fitted yaw / lateral offset, or None.
-    ``size_scales``: a factor on the sampled dimensions per lane (None: 1)."""
+    ``size_scales``: the factor on the sampled dimensions of each lane (x 1.0 is exact: unscaled lanes' draws are
+    unchanged)."""
     vtype = sample_type(traffic.mix, rng)
     dims = sample_dims(vtype, rng)
     lane = int(rng.integers(len(lanes)))
-    if size_scales is not None and size_scales[lane] != 1.0:
-        dims = dims * size_scales[lane]
+    dims = dims * size_scales[lane]
     yaw_z, lat_z, gap_u = rng.normal(), rng.normal(), rng.uniform()
     length, width = float(dims[0]), float(dims[1])
     limit = max_yaw_deviation(length, width, lane_width)

@@ -52,19 +52,17 @@ def lift_errors(root, vehicle_type: str = "Car", fit_scale: bool = True, min_pix
     from PIL import Image
 
     from ..geometry import boxes_from_vertices
-    from ..io.files import resolve_in_root
-    from ..io.svld3d import read_annotation, read_calibration
+    from ..io.svld3d import annotation_cameras, read_annotation
     from .lift import lift_frame
 
     root = Path(root)
     masks = root / "Masks"
     if not masks.is_dir():
         raise FileNotFoundError(f"{masks}: no instance masks (generate the frames with `simgen generate --masks`)")
-    rows = []
+    rows, camera_of = [], annotation_cameras(root)
     for xml in sorted((root / "Annotations").glob("*.xml")):
         ann = read_annotation(xml)
-        calib = resolve_in_root(ann.calibfile, root, "Calib", source=xml, field="calibfile", by_name=True)
-        camera = read_calibration(calib, ann.size[:2])
+        camera = camera_of(ann)
         mask = np.asarray(Image.open(masks / f"{xml.stem}.png"))
         rects = silhouette_rectangles(mask, len(ann.objects))
         w, h = ann.size[:2]

@@ -393,6 +393,21 @@ class DatasetLayout:
         return resolve_in_root(annotation.calibfile, self.root, CALIB, source=annotation.path, field="calibfile")
 
 
+def annotation_cameras(root):
+    """``camera(annotation)``: the :class:`CameraModel` of an annotation read from the SVLD-3D ``root``, at its
+    image size; each calibration file is read once per image size (the recorded path resolved as
+    :meth:`DatasetLayout.resolve_calibration` does)."""
+    layout, cameras = DatasetLayout(root), {}
+
+    def camera(annotation: Annotation) -> CameraModel:
+        key = (layout.resolve_calibration(annotation), tuple(annotation.size[:2]))
+        if key not in cameras:
+            cameras[key] = read_calibration(key[0], key[1])
+        return cameras[key]
+
+    return camera
+
+
 def with_objects(annotation: Annotation, objects: list[ObjectLabel]) -> Annotation:
     """A copy of ``annotation`` with other objects."""
     return replace(annotation, objects=list(objects))

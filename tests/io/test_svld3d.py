@@ -401,3 +401,17 @@ def test_layout_refuses_climbing_calibfile(svld3d_dir, tmp_path):
     with pytest.raises(DataFormatError) as info:
         DatasetLayout(root).resolve_calibration(ann)
     assert info.value.field == "calibfile" and info.value.path == str(path)
+
+
+def test_annotation_cameras_reads_each_calibration_once_per_image_size(svld3d_dir):
+    from dataclasses import replace
+
+    from centerloc3d.io.svld3d import annotation_cameras
+
+    ann = read_annotation(svld3d_dir / "Annotations" / "session0_center_000000.xml")  # records an E:/... path
+    camera_of = annotation_cameras(svld3d_dir)
+    cam = camera_of(ann)
+    assert np.allclose(cam.P, read_calibration(svld3d_dir / CALIB, (1920, 1080)).P, atol=0, rtol=0)
+    assert camera_of(read_annotation(ann.path)) is cam  # the same file and size: not read again
+    half = camera_of(replace(ann, size=(960, 540, 3)))
+    assert half is not cam and half.image_size == (960, 540)
