@@ -12,6 +12,11 @@ held-out distances of:
 * ``joint-noml``: the camera ``brno calibrate --no-measurement-lines`` writes;
 * ``joint cand.``: the refined candidate of ``brno calibrate`` (before the safeguard);
 * ``joint``: the camera ``brno calibrate`` writes (the default);
+* ``joint+lw``: ``brno calibrate --lane-width W`` (W the road standard's lane width that ``calib auto``
+  chose from the image: 3.5 or 3.75 m; 3.5 m when it found none);
+* ``joint+pp``: ``brno calibrate --free-pp``;
+* ``lines+lw``: no distance at all: the start refined on the lane dividing and measurement lines with the
+  lane width W as the only scale (what a known lane width alone gives);
 * ``all-marks``: the joint fit on ALL the distances (a reference: it has seen the held-out ones);
 * ``auto``: ``calib auto`` from screen.png alone (no marks; mask video_mask.png, default priors: the road
   standard, 3 m + 6 m dashes with 3.5 m lanes or 6 m + 12 m with 3.75 m lanes, chosen by the fit and the
@@ -36,13 +41,16 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from centerloc3d.calibration.joint import calibrate_jointly  # noqa: E402
+from centerloc3d.calibration.joint import SIGMA_PERPENDICULAR, calibrate_jointly  # noqa: E402
 from centerloc3d.calibration.marks import mark_errors  # noqa: E402
+from centerloc3d.calibration.robust import fit_camera  # noqa: E402
 from centerloc3d.calibration.session import calibrate_from_marks, lines_intersection, split_marks  # noqa: E402
 from centerloc3d.io.brnocompspeed import distance_marks, load_gt_data, load_system_result  # noqa: E402
 
 SESSIONS = ROOT.parent / "shared" / "reference" / "brnocompspeed"
-METHODS = ("start", "legacy", "joint-noml", "joint cand.", "joint", "all-marks", "auto", "auto+half")
+FREE_WITH_ROLL = ("focal", "tilt", "pan", "height", "roll")
+METHODS = ("start", "legacy", "joint-noml", "joint cand.", "joint", "joint+lw", "joint+pp", "lines+lw", "all-marks",
+           "auto", "auto+half")
 
 
 def mean_rel(camera, marks) -> float:
@@ -85,22 +93,30 @@ def bench_session(folder: Path, seeds) -> dict:
     lanes, ml = gt["laneDivLines"], gt["measurementLines"]
     all_fit = calibrate_jointly(start, marks, flags, fit_fraction=1.0, lane_lines=lanes, measurement_lines=ml).refined
     found = image_calibration(folder)
+    width = found.lane_width if found is not None and not isinstance(found, str) else 3.5
+    lines_only = fit_camera(start, [], parallel_lines=lanes, perpendicular_lines=ml, free=FREE_WITH_ROLL,
+                            sigma_perpendicular=SIGMA_PERPENDICULAR, lane_width=width,
+                            lane_row=float(np.mean([[m[0][1], m[1][1]] for m in marks])))
     runs = []
     for seed in seeds:
         fit, held = split_marks(flags, 0.5, seed)
         fm, hm = [marks[i] for i in fit], [marks[i] for i in held]
         joint = calibrate_jointly(start, marks, flags, seed=seed, lane_lines=lanes, measurement_lines=ml)
         noml = calibrate_jointly(start, marks, flags, seed=seed, lane_lines=lanes)
+        with_width = calibrate_jointly(start, marks, flags, seed=seed, lane_lines=lanes, measurement_lines=ml, lane_width=width)
+        free_pp = calibrate_jointly(start, marks, flags, seed=seed, lane_lines=lanes, measurement_lines=ml,
+                                    free_principal_point=True)
         legacy = calibrate_from_marks(start, marks, flags, seed=seed, road_vp=lines_intersection(lanes))
         row = {"seed": seed, "start": mean_rel(start, hm), "legacy": mean_rel(legacy.chosen, hm),
                "joint-noml": mean_rel(noml.chosen, hm), "joint cand.": mean_rel(joint.refined, hm),
-               "joint": mean_rel(joint.chosen, hm), "all-marks": mean_rel(all_fit, hm),
+               "joint": mean_rel(joint.chosen, hm), "joint+lw": mean_rel(with_width.chosen, hm),
+               "joint+pp": mean_rel(free_pp.chosen, hm), "lines+lw": mean_rel(lines_only, hm), "all-marks": mean_rel(all_fit, hm),
                "kept_start": joint.kept_start}
         if found is not None and not isinstance(found, str):
             row["auto"] = mean_rel(found.result.camera, hm)
             row["auto+half"] = mean_rel(refine_auto(found.result.camera, found.lines, fm), hm)
         runs.append(row)
-    info = {"start_file": start_file(folder).name, "n_marks": len(marks), "runs": runs}
+    info = {"start_file": start_file(folder).name, "n_marks": len(marks), "lane_width": width, "runs": runs}
     if isinstance(found, str):
         info["auto_error"] = found
     elif found is not None:

@@ -7,8 +7,11 @@ start is refined by :func:`~centerloc3d.calibration.robust.fit_camera` on
 * the fit distances (relative length errors, sigma 2 %),
 * the lane dividing lines (road-parallel: through vp1, sigma 0.003 rad),
 * the measurement lines (drawn across the road: through vp2, sigma 0.01 rad),
+* optionally a known lane width (``lane_width``: the mean spacing of the
+  lane dividing lines, sigma 5 %), a scale that needs no mark,
 
-with a ``soft_l1`` loss and the principal point fixed. Focal, tilt, pan and
+with a ``soft_l1`` loss and the principal point fixed (``free_principal_point``
+frees it). Focal, tilt, pan and
 height are free, the roll too when measurement lines are used (without
 them the roll is not observable enough from four marks: it over-fits).
 Then the safeguard: the refined camera is written only if its mean relative
@@ -32,6 +35,7 @@ from .session import SessionCalibration, _mean_abs, split_marks
 SIGMA_MARK = 0.02
 SIGMA_PARALLEL = 0.003
 SIGMA_PERPENDICULAR = 0.01
+SIGMA_LANE_WIDTH = 0.05
 
 
 def decide(start: CameraModel, refined: CameraModel, fit_marks, held_marks) -> tuple[bool, str]:
@@ -46,7 +50,8 @@ def decide(start: CameraModel, refined: CameraModel, fit_marks, held_marks) -> t
 
 def calibrate_jointly(start: CameraModel, marks, to_vp1, *, fit_fraction: float = 0.5, seed: int = 0,
                       lane_lines=None, measurement_lines=None, fit_roll: bool | None = None,
-                      loss: str = "soft_l1") -> SessionCalibration:
+                      lane_width: float | None = None, sigma_lane_width: float = SIGMA_LANE_WIDTH,
+                      free_principal_point: bool = False, loss: str = "soft_l1") -> SessionCalibration:
     """Refine ``start`` on the fit marks and the session's lines, keep it only if not worse on the held-out marks.
 
     Args:
@@ -56,6 +61,9 @@ def calibrate_jointly(start: CameraModel, marks, to_vp1, *, fit_fraction: float 
         lane_lines: ``(N, 3)`` road-parallel image lines (``laneDivLines``) or None.
         measurement_lines: ``(M, 3)`` road-perpendicular image lines (``measurementLines``) or None.
         fit_roll: free the roll; default: when measurement lines are given.
+        lane_width: known mean lane width (m) between neighbouring ``lane_lines`` (a scale), or None.
+        sigma_lane_width: its relative uncertainty.
+        free_principal_point: also fit the principal point (``pp_u``, ``pp_v``).
         loss: the ``least_squares`` loss.
     """
     marks = list(marks)
@@ -63,13 +71,16 @@ def calibrate_jointly(start: CameraModel, marks, to_vp1, *, fit_fraction: float 
     fit_marks, held_marks = [marks[i] for i in fit], [marks[i] for i in held]
     use_ml = measurement_lines is not None and len(measurement_lines) > 0
     roll = use_ml if fit_roll is None else bool(fit_roll)
-    free = ("focal", "tilt", "pan", "height") + (("roll",) if roll else ())
+    free = ("focal", "tilt", "pan", "height") + (("roll",) if roll else ()) \
+        + (("pp_u", "pp_v") if free_principal_point else ())
     refined = fit_camera(start, fit_marks, parallel_lines=lane_lines, perpendicular_lines=measurement_lines if use_ml else None,
                          free=free, sigma_mark=SIGMA_MARK, sigma_parallel=SIGMA_PARALLEL,
-                         sigma_perpendicular=SIGMA_PERPENDICULAR, loss=loss)
+                         sigma_perpendicular=SIGMA_PERPENDICULAR, lane_width=lane_width,
+                         sigma_lane_width=sigma_lane_width, loss=loss)
     used = ["fit distances"] + (["lane dividing lines"] if lane_lines is not None and len(lane_lines) else []) \
-        + (["measurement lines"] if use_ml else [])
-    model = f"joint {loss} fit of {', '.join(free)} to the {', '.join(used)} (principal point fixed)"
+        + ([f"lane width {lane_width:g} m"] if lane_width is not None else []) + (["measurement lines"] if use_ml else [])
+    pp = "principal point free" if free_principal_point else "principal point fixed"
+    model = f"joint {loss} fit of {', '.join(free)} to the {', '.join(used)} ({pp})"
     kept_start, message = decide(start, refined, fit_marks, held_marks)
     errors = {name: {"fit": _errors(cam, fit_marks), "held_out": _errors(cam, held_marks)}
               for name, cam in (("start", start), ("refined", refined))}

@@ -39,6 +39,13 @@ def add_parser(sub) -> None:
                         "lines, principal point fixed; legacy: refine_with_marks from the lane-line vanishing point")
     c.add_argument("--no-measurement-lines", action="store_true",
                    help="joint: do not use the session's measurement lines (road-perpendicular, through vp2)")
+    c.add_argument("--lane-width", type=float, metavar="M",
+                   help="joint: known mean lane width (m) between neighbouring lane dividing lines, used as a scale "
+                        "beside the distances (e.g. 3.5; 3.75 on motorways)")
+    c.add_argument("--lane-width-sigma", type=float, default=0.05, metavar="S",
+                   help="joint: relative uncertainty of --lane-width (default 0.05)")
+    c.add_argument("--free-pp", action="store_true",
+                   help="joint: also fit the principal point (default: fixed at the start's)")
     c.add_argument("--report", help="also write the figures as JSON here")
     c.add_argument("--out", required=True, help="calibration XML to write (official format; calib_matrix when rolled)")
     c.set_defaults(func=run_calibrate)

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..calibration.joint import calibrate_jointly
 from ..calibration.marks import mark_errors
+from ..calibration.robust import mean_lane_width
 from ..calibration.session import calibrate_from_marks, lines_intersection, split_marks, start_from_vp1
 from ..io.brnocompspeed import distance_marks, load_gt_data, load_system_result
 from ..io.files import write_text_atomic
@@ -47,6 +48,8 @@ def _start(args, marks, to_vp1, fit, size):
 
 
 def _legacy(args, gt, start, marks, to_vp1):
+    if args.lane_width is not None or args.free_pp:
+        raise ValueError("--lane-width and --free-pp need --method joint")
     road_vp = None
     if not args.no_lane_vp:
         try:
@@ -70,8 +73,21 @@ def _joint(args, gt, start, marks, to_vp1):
     ml = None if args.no_measurement_lines or len(gt["measurementLines"]) == 0 else gt["measurementLines"]
     print(f"lines used: {0 if lanes is None else len(lanes)} lane dividing (through vp1), "
           f"{0 if ml is None else len(ml)} measurement (through vp2)")
+    if args.lane_width is not None:
+        if lanes is None or len(lanes) < 2:
+            raise ValueError(f"--lane-width needs two or more lane dividing lines; {args.gt} has "
+                             f"{len(gt['laneDivLines'])} (laneDivLines){' and --no-lane-vp drops them' if args.no_lane_vp else ''}")
+        if not (args.lane_width > 0 and args.lane_width_sigma > 0):
+            raise ValueError(f"--lane-width and --lane-width-sigma must be > 0, got {args.lane_width}, {args.lane_width_sigma}")
+        print(f"lane width {args.lane_width:g} m (+-{100 * args.lane_width_sigma:g} %) between neighbouring lane "
+              f"dividing lines; at the start {mean_lane_width(start, lanes, _mark_row(marks)):.3f} m")
     return calibrate_jointly(start, marks, to_vp1, fit_fraction=args.fit_fraction, seed=args.seed, lane_lines=lanes,
-                             measurement_lines=ml, fit_roll=True if args.fit_roll else None)
+                             measurement_lines=ml, fit_roll=True if args.fit_roll else None, lane_width=args.lane_width,
+                             sigma_lane_width=args.lane_width_sigma, free_principal_point=args.free_pp)
+
+
+def _mark_row(marks) -> float:
+    return float(np.mean([[m[0][1], m[1][1]] for m in marks]))
 
 
 def candidate_rows(result, start_name: str, refined_name: str, fit_marks, held_marks) -> list[dict]:
@@ -125,6 +141,9 @@ def run_calibrate(args) -> int:
         table[part] = {"start": s, "refined": r, "written": w}
         print(f"{part:<20} {w['n']:>3} {_pct(w['mean'])} {_pct(w['median'])} {_pct(w['p95'])} {_pct(w['max'])}")
     print(f"\ndecision: {result.message}")
+    if getattr(args, "lane_width", None) is not None:
+        print(f"mean lane width of the WRITTEN camera: {mean_lane_width(cam, gt['laneDivLines'], _mark_row(marks)):.3f} m "
+              f"(given {args.lane_width:g} m)")
     print(describe(cam))
     write_calibration(cam, args.out)
     rolled = abs(cam.roll) > 1e-12

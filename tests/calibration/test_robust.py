@@ -80,3 +80,54 @@ def test_fit_camera_errors():
     with pytest.raises(ValueError, match="marks or lines"):
         fit_camera(START, [])
     assert fit_camera(START, [], parallel_lines=[[1.0, 0.0, 0.0]], free=()) is START
+
+
+# --------------------------------------------------------------------------- lane width as a scale; free principal point
+def test_lane_positions_and_mean_width_by_hand():
+    lanes = [line_through(*TRUE.project([[x, 20.0, 0.0], [x, 90.0, 0.0]])) for x in (-1.75, 1.75, 5.25, 8.75)]
+    row = float(TRUE.project([[3.0, 40.0, 0.0]])[0, 1])
+    from centerloc3d.calibration.robust import lane_positions, mean_lane_width
+
+    np.testing.assert_allclose(lane_positions(TRUE, lanes, row), [-1.75, 1.75, 5.25, 8.75], atol=1e-9)
+    assert mean_lane_width(TRUE, lanes, row) == pytest.approx(3.5, abs=1e-9)
+    # widths on the road scale with the camera height: a camera 20 % higher sees the lanes 20 % wider
+    assert mean_lane_width(TRUE.replace(height=1.2 * TRUE.height), lanes, row) == pytest.approx(4.2, abs=1e-9)
+    # a row above the horizon has no road under it
+    assert math.isnan(mean_lane_width(TRUE, lanes, float(TRUE.vanishing_point()[1]) - 50.0))
+
+
+def test_a_known_lane_width_alone_gives_the_scale():
+    _, lanes, across = session(TRUE)
+    start = TRUE.replace(height=1.25 * TRUE.height)  # right angles, 25 % too high: every length 25 % too long
+    cam = fit_camera(start, [], parallel_lines=lanes, perpendicular_lines=across, free=("height",), lane_width=3.5)
+    assert cam.height == pytest.approx(TRUE.height, rel=1e-6)
+    # without the width the lines say nothing about the scale: the weak prior keeps the start's height
+    same = fit_camera(start, [], parallel_lines=lanes, perpendicular_lines=across, free=("height",))
+    assert same.height == pytest.approx(start.height, rel=1e-6)
+    # a wrong standard scales the camera by its ratio
+    wide = fit_camera(start, [], parallel_lines=lanes, perpendicular_lines=across, free=("height",), lane_width=3.75)
+    assert wide.height == pytest.approx(TRUE.height * 3.75 / 3.5, rel=1e-6)
+
+
+def test_lane_width_errors_are_clear():
+    marks, lanes, _ = session(TRUE)
+    with pytest.raises(ValueError, match="two or more road-parallel lines"):
+        fit_camera(START, marks, parallel_lines=lanes[:1], lane_width=3.5)
+    with pytest.raises(ValueError, match="lane_width"):
+        fit_camera(START, marks, parallel_lines=lanes, lane_width=-3.5)
+
+
+def test_free_principal_point_fits_the_road_plane_exactly():
+    """One plane fixes only two of focal, pp_u, pp_v (Zhang's two constraints per plane): the freed fit is not unique,
+    but every camera it may pick maps the road exactly as the true one does, which a fixed, wrong pp cannot."""
+    true = TRUE.replace(principal_point=(1010.0, 510.0))
+    marks, lanes, across = session(true)
+    free = ("focal", "tilt", "pan", "height", "roll")
+    fixed = fit_camera(START, marks, parallel_lines=lanes, perpendicular_lines=across, free=free)
+    freed = fit_camera(START, marks, parallel_lines=lanes, perpendicular_lines=across, free=free + ("pp_u", "pp_v"))
+    assert fixed.principal_point == START.principal_point and freed.principal_point != START.principal_point
+    assert np.max(np.abs(mark_errors(freed, marks))) < 1e-4 < 1e-3 < np.max(np.abs(mark_errors(fixed, marks)))
+    # distances elsewhere on the road (not fitted) come out as the true camera measures them
+    road = [(*true.project([[x, y, 0.0], [x + dx, y + dy, 0.0]]), math.hypot(dx, dy))
+            for x, y, dx, dy in ((-6.0, 15.0, 10.0, 0.0), (0.0, 100.0, 0.0, 30.0), (4.0, 20.0, 6.0, 50.0), (8.0, 140.0, -12.0, 5.0))]
+    assert np.max(np.abs(mark_errors(freed, road))) < 1e-3 < np.max(np.abs(mark_errors(fixed, road)))

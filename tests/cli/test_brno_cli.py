@@ -266,4 +266,31 @@ def test_bench_calib_script_on_one_session(brno_reference_session, tmp_path):
     for run_ in res["runs"]:
         _, held = split_marks([m["toVP1"] for m in gt["distanceMeasurement"]], 0.5, run_["seed"])
         assert 100 * run_["start"] == pytest.approx(distance_errors(cam, gt, held)["all"]["rel_mean"], rel=1e-9)
-        assert run_["joint"] <= run_["start"] and {"auto", "auto+half"} <= set(run_)
+        assert run_["joint"] <= run_["start"] and {"auto", "auto+half", "joint+lw", "joint+pp", "lines+lw"} <= set(run_)
+        assert run_["joint+lw"] <= run_["start"] and run_["joint+pp"] <= run_["start"]  # the safeguard holds for both
+
+
+def test_calibrate_with_a_lane_width_and_a_free_principal_point(brno_reference_session, tmp_path):
+    s = brno_reference_session("session6_center", "system_auto_calib.json")
+    out, report = tmp_path / "calib.xml", tmp_path / "report.json"
+    r = run("brno", "calibrate", "--gt", s / "gt_data.pkl", "--result", s / "system_auto_calib.json", "--lane-width", 3.5,
+            "--free-pp", "--out", out, "--report", report)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(report.read_text())
+    assert "lane width 3.5 m" in rep["model"] and "pp_u, pp_v" in rep["model"] and "principal point free" in rep["model"]
+    assert "lane width 3.5 m (+-5 %)" in r.stdout and "mean lane width of the WRITTEN camera" in r.stdout
+    # the start's lane width as printed, recomputed from the start camera and the session's lines
+    from centerloc3d.calibration.robust import mean_lane_width
+    from centerloc3d.io.brnocompspeed import distance_marks, load_system_result
+
+    gt = load_gt_data(s / "gt_data.pkl")
+    row = float(np.mean([[m[0][1], m[1][1]] for m in distance_marks(gt)]))
+    w = mean_lane_width(load_system_result(s / "system_auto_calib.json").camera((1920, 1080)), gt["laneDivLines"], row)
+    assert 3.0 < w < 4.0 and f"at the start {w:.3f} m" in r.stdout
+    # refused where it cannot work, naming what is missing
+    r = run("brno", "calibrate", "--gt", s / "gt_data.pkl", "--result", s / "system_auto_calib.json", "--lane-width", 3.5,
+            "--method", "legacy", "--out", out)
+    assert r.returncode == 2 and "--method joint" in r.stderr and "Traceback" not in r.stderr
+    r = run("brno", "calibrate", "--gt", s / "gt_data.pkl", "--result", s / "system_auto_calib.json", "--lane-width", 3.5,
+            "--no-lane-vp", "--out", out)
+    assert r.returncode == 2 and "laneDivLines" in r.stderr and "gt_data.pkl" in r.stderr
