@@ -22,6 +22,14 @@ leaves it out):
   and writer threads (the default) and one stage after the other
   (``overlap=False``, ``predict --sequential``), for every runtime.
 
+Untrained weights put K (64) detections on every frame, a worst case for the
+writers (each detection is drawn, written to the XML and the JSON lines). The
+demo network as ``make demo`` trains it (``--checkpoint``, default
+``runs/demo/train/best.pt`` when it exists) finds the frame's few vehicles: its
+end-to-end rows ("demo (trained)", its INT8 export calibrated on the same few
+frames, its own score threshold) are the figure a user of the demo model gets,
+and issue 14's video target (>= 25 frames/s) is read from them when present.
+
 In the same run, the reference: the bare ResNet-50 backbone at 512x512,
 batch 1, compiled by ``torch.compile`` (inductor, channels-last, freezing), and
 the ratio of the paper network's pipeline latency with the best runtime to it
@@ -59,6 +67,7 @@ from centerloc3d.engine.machine_info import cpu_model  # noqa: E402
 RUNTIMES = ("torch", "onnxruntime", "onnxruntime-int8")
 INT8_CALIB_FRAMES = 4  # untrained weights: the calibration only has to run, timing is the point
 VIDEO_SCENE = ROOT / "scenes" / "demo_A.yaml"
+TRAINED_DEMO = ROOT / "runs" / "demo" / "train" / "best.pt"
 
 
 def peak_rss_mb() -> float:
@@ -234,7 +243,8 @@ def _e2e_child(queue, ckpt: str, video: str, out: str, runtime: str, max_frames:
         predict(ckpt, video, out, max_frames=2, **kw)  # export, warm-up
         r = predict(ckpt, video, out, max_frames=max_frames, **kw)
         queue.put({"frames": r.frames, "seconds": r.total_seconds, "fps": r.frames / r.total_seconds,
-                   "network_fps": r.network_fps, "peak_rss_mb": peak_rss_mb()})
+                   "network_fps": r.network_fps, "detections_per_frame": r.detections / max(r.frames, 1),
+                   "peak_rss_mb": peak_rss_mb()})
     except Exception as exc:  # reported in the table
         queue.put({"error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}"})
 
@@ -261,6 +271,9 @@ def main(argv=None) -> int:
     ap.add_argument("--paper-video-frames", type=int, default=12, help="frames of it the paper network predicts")
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "bench_infer")
     ap.add_argument("--no-int8", action="store_true", help="leave the INT8 runtime out (its exports take ~1 min)")
+    ap.add_argument("--checkpoint", type=Path, default=TRAINED_DEMO,
+                    help="a trained demo checkpoint for the end-to-end rows 'demo (trained)' (default: make demo's, "
+                         "when it exists; a missing file leaves the rows out)")
     args = ap.parse_args(argv)
     runtimes = RUNTIMES[:2] if args.no_int8 else RUNTIMES
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
@@ -296,6 +309,19 @@ def main(argv=None) -> int:
         for runtime, overlap in runs:
             e2e.append(bench_end_to_end("demo", ckpts["demo"], video, runtime, args.video_frames, work,
                                         int8.get("demo") if runtime.endswith("int8") else None, overlap))
+        trained = args.checkpoint if args.checkpoint is not None and args.checkpoint.is_file() else None
+        if trained is not None:
+            print(f"  demo (trained): {trained}", flush=True)
+            trained_int8 = None
+            if "onnxruntime-int8" in runtimes:
+                trained_int8, seconds = export_int8_model(trained, work / "frames", work / "demo_trained_int8.onnx")
+                print(f"  demo (trained)       INT8 export ({INT8_CALIB_FRAMES} calibration frames) {seconds:.0f} s", flush=True)
+            for runtime in runtimes:
+                e2e.append(bench_end_to_end("demo (trained)", trained, video, runtime, args.video_frames, work,
+                                            trained_int8 if runtime.endswith("int8") else None))
+        else:
+            print(f"  no trained demo checkpoint ({args.checkpoint}): run `make demo` for the 'demo (trained)' rows",
+                  flush=True)
         paper = [r for r in rows if r["network"] == "paper_resnet50_512"]
         best = min(paper, key=lambda r: r["pipeline_latency_ms"])
         e2e.append(bench_end_to_end("paper_resnet50_512", ckpts["paper_resnet50_512"], video, best["runtime"],
@@ -304,11 +330,14 @@ def main(argv=None) -> int:
     ref_ms = ref.get("network_latency_ms")
     ratio = best["pipeline_latency_ms"] / ref_ms if ref_ms else None
     demo_e2e = [r for r in e2e if r["network"] == "demo" and "fps" in r]
+    trained_e2e = [r for r in e2e if r["network"] == "demo (trained)" and "fps" in r]
     summary = {"best_runtime_paper": best["runtime"], "paper_pipeline_ms": best["pipeline_latency_ms"],
                "compiled_backbone_ms": ref_ms, "ratio_pipeline_over_compiled_backbone": ratio,
                "demo_end_to_end_fps_best": max((r["fps"] for r in demo_e2e), default=None),
                "demo_end_to_end_fps": {r["runtime"] + ("" if r["overlap"] else " sequential"): r["fps"]
                                        for r in e2e if r["network"] == "demo" and "fps" in r},
+               "demo_trained_checkpoint": None if trained is None else str(trained),
+               "demo_trained_end_to_end_fps_best": max((r["fps"] for r in trained_e2e), default=None),
                "seconds": time.perf_counter() - t_start}
 
     print()
@@ -321,23 +350,28 @@ def main(argv=None) -> int:
           f"{'':>9}{'':>10}{ref['peak_rss_mb_so_far']:>9.0f}")
     print("(latency: median, batch 1; pipeline = preprocessing + network + decoding + 3D; RSS: this process's peak so far)")
     print()
-    print(f"{'end to end on a video':<46}{'frames':>7}{'frames/s':>10}{'net fps':>9}{'peak RSS':>11}")
+    print(f"{'end to end on a video':<46}{'frames':>7}{'frames/s':>10}{'net fps':>9}{'det/frame':>10}{'peak RSS':>11}")
     for r in e2e:
         label = f"{r['network']} / {r['runtime']}" + ("" if r["overlap"] else " / sequential")
         if "error" in r:
             print(f"{label:<46}  FAILED: {r['error']}")
         else:
-            print(f"{label:<46}{r['frames']:>7}{r['fps']:>10.2f}{r['network_fps']:>9.2f}{r['peak_rss_mb']:>8.0f} MB")
+            print(f"{label:<46}{r['frames']:>7}{r['fps']:>10.2f}{r['network_fps']:>9.2f}{r['detections_per_frame']:>10.1f}"
+                  f"{r['peak_rss_mb']:>8.0f} MB")
     print(f"(predict() on {args.video_frames} generated demo_A frames, 384x224 mp4: decode + preprocessing + network + "
           "decoding + 3D + writing; reader/writer threads beside the network unless 'sequential')")
     print()
     if ratio is not None:
         print(f"paper network pipeline ({best['runtime']}) / compiled bare ResNet-50 backbone: {ratio:.2f}x (target <= 1.0)")
     if summary["demo_end_to_end_fps_best"] is not None:
-        print(f"demo network end to end on a video: {summary['demo_end_to_end_fps_best']:.1f} frames/s (target >= 25)")
+        print(f"demo network end to end on a video, untrained weights (K detections a frame): "
+              f"{summary['demo_end_to_end_fps_best']:.1f} frames/s")
+    if summary["demo_trained_end_to_end_fps_best"] is not None:
+        print(f"demo network end to end on a video, trained ({trained}): "
+              f"{summary['demo_trained_end_to_end_fps_best']:.1f} frames/s (target >= 25)")
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "results.json"
-    path.write_text(json.dumps({"machine": machine, "settings": vars(args) | {"out": str(args.out)}, "rows": rows,
+    path.write_text(json.dumps({"machine": machine, "settings": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}, "rows": rows,
                                 "reference": ref, "end_to_end": e2e, "summary": summary}, indent=2) + "\n")
     print(f"written {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path} ({summary['seconds']:.0f} s)")
     return 0

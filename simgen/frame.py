@@ -243,5 +243,5 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     annotation = Annotation(filename=f"JPEGImages/{iid}.jpg", calibfile=f"Calib/{scene.name}.xml",
                             size=(w, h, 3), objects=labels)
     return Frame(image_id=iid, image=image, jpeg_quality=quality, annotation=annotation,
-                 instances=out.instances.astype(np.uint16), index=int(index),
+                 instances=np.asarray(out.instances, dtype=np.uint16), index=int(index),
                  timings={"scene": t1 - t0, "render": t2 - t1, "labels": t3 - t2, "effects": t4 - t3})

@@ -70,7 +70,8 @@ def camera_intrinsics_pose(camera: CameraModel) -> tuple[np.ndarray, np.ndarray,
 
 @dataclass
 class RenderOutput:
-    """``color (H, W, 3)`` uint8 RGB, ``alpha (H, W)`` bool (geometry drawn), ``instances (H, W)`` int32 (k = k-th vehicle, 0 = none).
+    """``color (H, W, 3)`` uint8 RGB, ``alpha (H, W)`` bool (geometry drawn), ``instances (H, W)`` uint16 (k = k-th vehicle,
+    0 = none; the segmentation pass encodes ids 1..65535 as red + 256 green).
 
     ``coverage (H, W)`` uint8 is the share of the pixel drawn (0..255): the
     colour pass is multisampled over a transparent black background, so at
@@ -119,6 +120,7 @@ class Renderer:
         self._pass = None  # "color" or "seg" while render() draws through the fast read-back, else None
         self._scissor = None  # (x, y, w, h) in OpenGL window coordinates (origin bottom left) or None
         self._readback: dict = {}  # reused read-back buffers per shape
+        self._flipped = np.empty((self.image_size[1], self.image_size[0], 4), dtype=np.uint8)  # the colour pass, top down
         self.fast = bool(fast) and self.renderer._platform.supports_framebuffers()
         if self.fast:
             self._install_fast_readback()
@@ -317,29 +319,35 @@ class Renderer:
         rgba, depth = self.renderer.render(scene, flags=flags)
         if vehicle_nodes:
             seg, _ = self.renderer.render(scene, flags=pr.RenderFlags.SEG, seg_node_map=seg_map)
-            instances = seg[..., 0].astype(np.int32) + 256 * seg[..., 1].astype(np.int32)
+            instances = seg[..., 0].astype(np.uint16) + np.uint16(256) * seg[..., 1].astype(np.uint16)
         else:
-            instances = np.zeros(self.image_size[::-1], dtype=np.int32)
+            instances = np.zeros(self.image_size[::-1], dtype=np.uint16)
         # OSMesa returns RGB only: where nothing was drawn the depth buffer holds 0
         coverage = np.ascontiguousarray(rgba[..., 3]) if rgba.shape[-1] == 4 else np.where(depth > 0, 255, 0).astype(np.uint8)
         return RenderOutput(color=np.ascontiguousarray(rgba[..., :3]), alpha=coverage > 0, instances=instances, coverage=coverage)
 
     def _render_fast(self, camera: CameraModel, scene, vehicles, flags, seg_map) -> RenderOutput:
-        """:meth:`render` through :meth:`_fast_read`: the same bytes as pyrender's read-back, without the depth."""
+        """:meth:`render` through :meth:`_fast_read`: the same bytes as pyrender's read-back, without the depth.
+
+        Fresh 1080p arrays cost more in page faults than the copies that fill
+        them (2-8 ms each here), so the bottom-up RGBA is flipped into a buffer
+        the renderer keeps, and only the outputs (colour, coverage, instances)
+        are new arrays.
+        """
         w, h = self.image_size
         try:
             self._pass, self._scissor = "color", None
             buf, _ = self.renderer.render(scene, flags=flags)
-            rgba = cv2.flip(buf, 0)  # OpenGL's rows run bottom up; OpenCV's copies beat NumPy's strided ones
+            rgba = cv2.flip(buf, 0, dst=self._flipped)  # OpenGL's rows run bottom up
             color, coverage = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB), cv2.extractChannel(rgba, 3)
-            instances = np.zeros((h, w), dtype=np.int32)
+            instances = np.zeros((h, w), dtype=np.uint16)
             rect = self.vehicle_rect(camera, vehicles) if vehicles else (0, 0, 0, 0)
             if rect is None or rect[2] * rect[3] > 0:
                 self._pass, self._scissor = "seg", rect
                 buf, _ = self.renderer.render(scene, flags=self.pr.RenderFlags.SEG, seg_node_map=seg_map)
                 x, y, rw, rh = rect if rect is not None else (0, 0, w, h)
-                ids = cv2.flip(buf, 0).view("<u4").reshape(rh, rw) & 0xFFFF  # red + 256 green, as pyrender's seg image
-                instances[h - y - rh:h - y, x:x + rw] = ids
+                # red + 256 green, as pyrender's seg image: the first little-endian uint16 of each RGBA pixel, rows flipped
+                instances[h - y - rh:h - y, x:x + rw] = buf.view("<u2").reshape(rh, rw, 2)[::-1, :, 0]
         finally:
             self._pass, self._scissor = None, None
         return RenderOutput(color=color, alpha=coverage > 0, instances=instances, coverage=coverage)
