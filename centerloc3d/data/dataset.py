@@ -219,10 +219,19 @@ class SVLD3DDataset(Dataset):
 
 
 
+_MEAN_T = torch.from_numpy(MEAN.reshape(3, 1, 1).copy())
+_STD_T = torch.from_numpy(STD.reshape(3, 1, 1).copy())
+
+
 def normalize_image(image: np.ndarray) -> torch.Tensor:
-    """uint8 RGB ``(H, W, 3)`` -> ``(3, H, W)`` float tensor with CenterNet's mean/std."""
-    x = (image.astype(np.float32) / 255.0 - MEAN) / STD
-    return torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1)))
+    """uint8 RGB ``(H, W, 3)`` -> contiguous ``(3, H, W)`` float32 tensor ``(x / 255 - MEAN) / STD`` (CenterNet's).
+
+    The channels are moved first while still uint8 and the three float32
+    operations run in place, in that order, so every value is the one the
+    plain NumPy expression gives, bit for bit, in about half the time.
+    """
+    x = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1).contiguous().float()
+    return x.div_(255.0).sub_(_MEAN_T).div_(_STD_T)
 
 
 def to_tensors(sample: Sample, num_classes: int, max_objects: int, source: int = 0):
