@@ -39,13 +39,18 @@ def save_checkpoint(path, state: dict) -> None:
         torch.save(state, tmp)
 
 
-def load_checkpoint(path) -> dict:
-    """Load a checkpoint safely (``weights_only=True``); errors name the file."""
+def load_checkpoint(path, mmap: bool = False) -> dict:
+    """Load a checkpoint safely (``weights_only=True``); errors name the file.
+
+    ``mmap``: map the file instead of reading it (tensors are read when first
+    used): for inference, which needs the model's weights and config but not
+    the optimizer state a training checkpoint also holds.
+    """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: checkpoint not found")
     try:
-        return torch.load(path, map_location="cpu", weights_only=True)
+        return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except Exception as exc:  # unpickling errors have many types
         raise ValueError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {str(exc).splitlines()[0][:200]})") from None
 

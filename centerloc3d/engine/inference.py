@@ -20,16 +20,26 @@ from ..model import CenterLoc3D
 from .checkpoint import load_checkpoint
 
 
-def load_model(checkpoint, device: str | torch.device = "cpu") -> tuple[CenterLoc3D, dict]:
-    """``(model in eval mode, training config dict)`` of a checkpoint written by ``centerloc3d train``."""
-    state = load_checkpoint(checkpoint)
+def training_state(checkpoint) -> dict:
+    """The state a checkpoint written by ``centerloc3d train`` holds (memory-mapped: only what is used is read)."""
+    state = load_checkpoint(checkpoint, mmap=True)
     if "model" not in state or "config" not in state:
         raise ValueError(f"{checkpoint}: not a centerloc3d training checkpoint (no 'model' / 'config')")
-    cfg = state["config"]
-    model_cfg = {k: v for k, v in cfg.get("model", {}).items() if k != "pretrained"}
+    return state
+
+
+def model_from_state(state: dict, device: str | torch.device = "cpu") -> CenterLoc3D:
+    """The network of a :func:`training_state`, in eval mode on ``device``."""
+    model_cfg = {k: v for k, v in state["config"].get("model", {}).items() if k != "pretrained"}
     model = CenterLoc3D.from_config(model_cfg)
     model.load_state_dict(state["model"])
-    return model.to(device).eval(), cfg
+    return model.to(device).eval()
+
+
+def load_model(checkpoint, device: str | torch.device = "cpu") -> tuple[CenterLoc3D, dict]:
+    """``(model in eval mode, training config dict)`` of a checkpoint written by ``centerloc3d train``."""
+    state = training_state(checkpoint)
+    return model_from_state(state, device), state["config"]
 
 
 @dataclass
@@ -77,7 +87,8 @@ class Predictor:
 
         if check_runtime(runtime) == "onnxruntime" and device not in (None, "cpu"):
             raise ValueError(f"--runtime onnxruntime runs on the CPU only, got --device {device}")
-        model, cfg = load_model(checkpoint, "cpu" if runtime == "onnxruntime" else device)
+        state = training_state(checkpoint)
+        cfg = state["config"]
         data, ev = cfg.get("data", {}), cfg.get("eval", {})
         kw = dict(input_size=tuple(data.get("input_size", (512, 512))), resize=data.get("resize", "letterbox"),
                   crop=None if data.get("crop") is None else tuple(data["crop"]),
@@ -90,8 +101,9 @@ class Predictor:
             from ..io.files import file_digest
             from .onnx_export import OnnxRuntimeRunner, cached_export
 
-            if onnx is None:
-                runner = OnnxRuntimeRunner(cached_export(checkpoint, model, kw["input_size"], dynamic_batch), threads, spin)
+            if onnx is None:  # the torch network is built only when the export is not cached yet
+                path = cached_export(checkpoint, lambda: model_from_state(state, "cpu"), kw["input_size"], dynamic_batch)
+                runner = OnnxRuntimeRunner(path, threads, spin)
             else:
                 runner = OnnxRuntimeRunner(onnx, threads, spin)
                 sha = runner.metadata.get("centerloc3d.checkpoint_sha256")
@@ -100,7 +112,7 @@ class Predictor:
                                      f"(export it again with 'centerloc3d export')")
             kw["input_size"] = runner.input_size  # the exported graph's (the checkpoint's unless export --input-size)
             return cls(None, runner=runner, **kw)
-        return cls(model, **kw)
+        return cls(model_from_state(state, device), **kw)
 
     def __post_init__(self):
         if self.runner is None:

@@ -111,12 +111,12 @@ def cache_path(checkpoint, input_size, dynamic_batch: bool, sha256: str | None =
     return checkpoint.with_name(f"{checkpoint.stem}.{sha[:16]}.{w}x{h}.{'dynbatch' if dynamic_batch else 'batch1'}.onnx")
 
 
-def cached_export(checkpoint, model: nn.Module, input_size, dynamic_batch: bool) -> Path:
-    """The cached ONNX export of ``checkpoint`` (``model`` its network), written when missing."""
+def cached_export(checkpoint, make_model, input_size, dynamic_batch: bool) -> Path:
+    """The cached ONNX export of ``checkpoint``, written when missing (``make_model()`` builds its network then)."""
     sha = file_digest(checkpoint)
     path = cache_path(checkpoint, input_size, dynamic_batch, sha)
     if not path.is_file():
-        export_model(model, path, input_size, dynamic_batch, metadata={"checkpoint_sha256": sha})
+        export_model(make_model(), path, input_size, dynamic_batch, metadata={"checkpoint_sha256": sha})
     return path
 
 

@@ -38,11 +38,11 @@ def calibration_inputs(root, checkpoint, input_size, frames: int = DEFAULT_CALIB
 
     from ..data.dataset import Source, SVLD3DDataset, normalize_image
     from ..data.transforms import to_input_size
-    from .inference import _bare_sample, load_model
+    from .inference import _bare_sample, training_state
 
     if int(frames) < 1:
         raise ValueError(f"--calib-frames must be at least 1, got {frames}")
-    _, cfg = load_model(checkpoint, "cpu")
+    cfg = training_state(checkpoint)["config"]
     data = cfg.get("data", {})
     resize = data.get("resize", "letterbox")
     crop = None if data.get("crop") is None else tuple(data["crop"])

@@ -146,3 +146,26 @@ def test_errors_name_the_option(trained, tmp_path):
     assert r.returncode == 2 and "--dynamic-batch" in r.stderr and "Traceback" not in r.stderr
     with pytest.raises(ValueError, match="--runtime"):
         Predictor.from_checkpoint(trained.ckpt, runtime="openvino")
+
+
+def test_cached_export_builds_the_network_only_when_the_cache_is_missing(trained, tmp_path):
+    from centerloc3d.engine.checkpoint import load_checkpoint
+    from centerloc3d.engine.inference import model_from_state, training_state
+    from centerloc3d.engine.onnx_export import cached_export
+
+    ckpt = tmp_path / "best.pt"
+    ckpt.write_bytes(trained.ckpt.read_bytes())
+    state = training_state(ckpt)  # memory-mapped: the same tensors as a full read
+    full = load_checkpoint(ckpt)
+    assert state["model"].keys() == full["model"].keys()
+    assert all(torch.equal(state["model"][k], full["model"][k]) for k in full["model"])
+    built = []
+
+    def make_model():
+        built.append(1)
+        return model_from_state(state)
+
+    size = tuple(full["config"]["data"]["input_size"])
+    first = cached_export(ckpt, make_model, size, False)
+    again = cached_export(ckpt, make_model, size, False)
+    assert first == again == cache_path(ckpt, size, False) and first.is_file() and len(built) == 1
