@@ -12,6 +12,7 @@ centres at half-integers while the camera model puts them at integers
 """
 from __future__ import annotations
 
+import gc
 import os
 from dataclasses import dataclass
 
@@ -126,9 +127,16 @@ class Renderer:
             self._install_fast_readback()
 
     def close(self) -> None:
-        if self.renderer is not None:
-            self.renderer.delete()
+        """Free the GL resources and the context: ``OffscreenRenderer.delete`` with a collection of
+        the young generations instead of its closing full ``gc.collect()``."""
+        r = self.renderer
+        if r is not None:
             self.renderer = None
+            r._platform.make_current()
+            r._renderer.delete()
+            r._platform.delete_context()
+            r._renderer = r._platform = None
+            gc.collect(1)  # the scene's young reference cycles (holding its arrays); a full collection costs 50-75 ms
 
     def __enter__(self):
         return self
