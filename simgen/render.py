@@ -26,6 +26,7 @@ from .shadows import sun_direction
 BACKENDS = ("egl", "osmesa")
 SHADINGS = ("lambert", "pbr")
 LAMBERT_GAIN = 0.3  # diffuse reflectance per unit of sun intensity in the lambert shading
+_TEXTURE_IMAGES: dict = {}  # procedural texture name -> (256, 256, 3) uint8 image
 _ORDER_BASE, _ORDER_STEP = 10.0, 0.01  # m: node distances that fix pyrender's drawing order
 GL_LINEAR, GL_LINEAR_MIPMAP_NEAREST, GL_REPEAT = 9729, 9985, 10497  # OpenGL enums (no GL import before the backend is set)
 
@@ -219,7 +220,9 @@ class Renderer:
         if name not in self._textures:
             from .world import procedural_texture
 
-            img = procedural_texture(name, np.random.default_rng(sum(map(ord, name))))  # fixed: textures never vary
+            img = _TEXTURE_IMAGES.get(name)
+            if img is None:  # fixed: textures never vary, so every renderer of the process shares the images
+                img = _TEXTURE_IMAGES[name] = procedural_texture(name, np.random.default_rng(sum(map(ord, name))))
             self._textures[name] = self.pr.Texture(source=img, source_channels="RGB",
                                                    sampler=self.pr.Sampler(magFilter=GL_LINEAR, minFilter=GL_LINEAR_MIPMAP_NEAREST,
                                                                            wrapS=GL_REPEAT, wrapT=GL_REPEAT))
