@@ -284,7 +284,9 @@ def test_calibrate_with_a_lane_width_and_a_free_principal_point(brno_reference_s
     from centerloc3d.io.brnocompspeed import distance_marks, load_system_result
 
     gt = load_gt_data(s / "gt_data.pkl")
-    row = float(np.mean([[m[0][1], m[1][1]] for m in distance_marks(gt)]))
+    marks = distance_marks(gt)
+    fit, _ = split_marks([m["toVP1"] for m in gt["distanceMeasurement"]], 0.5, 0)
+    row = float(np.mean([[marks[i][0][1], marks[i][1][1]] for i in fit]))  # the fit distances' mean row
     w = mean_lane_width(load_system_result(s / "system_auto_calib.json").camera((1920, 1080)), gt["laneDivLines"], row)
     assert 3.0 < w < 4.0 and f"at the start {w:.3f} m" in r.stdout
     # refused where it cannot work, naming what is missing
