@@ -85,12 +85,13 @@ def frame_loop_rate(scene_path: Path, frames: int, fast: bool, backend: str = "e
     import time
 
     from centerloc3d.scene import load_scene
+    from simgen.dataset import one_blas_thread
     from simgen.frame import make_frame
     from simgen.render import Renderer
 
     scene = load_scene(scene_path)
     camera = scene.camera_model()
-    with Renderer(camera.image_size, backend=backend, fast=fast) as renderer:
+    with Renderer(camera.image_size, backend=backend, fast=fast) as renderer, one_blas_thread():  # as generate runs it
         make_frame(scene, camera, 0, 10_000, renderer)
         t0, c0 = time.perf_counter(), time.process_time()
         for i in range(frames):

@@ -172,6 +172,20 @@ def _init_worker(scene_path: str, backend: str, out: str, masks: bool) -> None:
                    layout=DatasetLayout(out), masks=masks, noise_bank=bank)
 
 
+def one_blas_thread():
+    """A context in which NumPy's BLAS runs in the calling thread only (``threadpoolctl``).
+
+    The frame's small matrix products gain nothing from a second BLAS thread,
+    and OpenBLAS's idle worker spins after each of them: measured here, 54-67
+    ms of CPU a 1080p frame taken from the rasteriser's two threads on a
+    2-core machine (the per-thread CPU times of ``generate``). Results are
+    the same (each product is computed by one thread either way).
+    """
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def _work(seed: int, indices, done=None) -> list[dict]:
     """Render frames ``indices`` in this thread while a writer thread encodes and writes the previous ones.
 
@@ -197,8 +211,9 @@ def _work(seed: int, indices, done=None) -> list[dict]:
 
     sink = WriteBehind(write, depth=WRITE_DEPTH, name="simgen-write")
     try:
-        for i in indices:
-            sink.submit(make_frame(w["scene"], w["camera"], seed, i, w["renderer"]))
+        with one_blas_thread():
+            for i in indices:
+                sink.submit(make_frame(w["scene"], w["camera"], seed, i, w["renderer"]))
     except BaseException:
         try:
             sink.close()
