@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from centerloc3d.calibration.joint import SIGMA_PERPENDICULAR, calibrate_jointly  # noqa: E402
-from centerloc3d.calibration.marks import mark_errors  # noqa: E402
+from centerloc3d.calibration.marks import mark_errors, mean_mark_row  # noqa: E402
 from centerloc3d.calibration.robust import fit_camera  # noqa: E402
 from centerloc3d.calibration.session import calibrate_from_marks, lines_intersection, split_marks  # noqa: E402
 from centerloc3d.io.brnocompspeed import distance_marks, load_gt_data, load_system_result  # noqa: E402
@@ -96,7 +96,7 @@ def bench_session(folder: Path, seeds) -> dict:
     width = found.lane_width if found is not None and not isinstance(found, str) else 3.5
     lines_only = fit_camera(start, [], parallel_lines=lanes, perpendicular_lines=ml, free=FREE_WITH_ROLL,
                             sigma_perpendicular=SIGMA_PERPENDICULAR, lane_width=width,
-                            lane_row=float(np.mean([[m[0][1], m[1][1]] for m in marks])))
+                            lane_row=mean_mark_row(marks))
     runs = []
     for seed in seeds:
         fit, held = split_marks(flags, 0.5, seed)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import resource
-import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -126,18 +125,12 @@ def update_manifest(scene: SceneConfig, out: Path, seed: int) -> dict:
     return manifest
 
 
-_BGR = threading.local()  # each writing thread's BGR copy of its frame, reused (fresh 1080p arrays cost page faults)
-
-
-def _bgr_buffer(shape) -> np.ndarray | None:
-    buf = getattr(_BGR, "buf", None)
-    return buf if buf is not None and buf.shape == tuple(shape) else None
-
-
 def write_frame(frame, layout: DatasetLayout, masks: bool) -> float:
     """Write one frame: image, mask, then the XML (the completion marker). Returns seconds spent encoding."""
+    from .frame import scratch
+
     t0 = time.perf_counter()
-    bgr = _BGR.buf = cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR, dst=_bgr_buffer(frame.image.shape))
+    bgr = cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR, dst=scratch(frame.image.shape, "bgr"))
     ok, jpg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, frame.jpeg_quality])
     if not ok:
         raise RuntimeError(f"JPEG encoding failed for {frame.image_id}")

@@ -135,14 +135,17 @@ def prepare_noise_bank(size: int) -> threading.Thread:
     return thread
 
 
-_SCRATCH: dict = {}
+_SCRATCH = threading.local()
 
 
-def _scratch(shape) -> np.ndarray:
-    """A uint8 buffer of ``shape`` reused by every frame of the process (fresh 1080p arrays cost page faults)."""
-    if _SCRATCH.get("buf") is None or _SCRATCH["buf"].shape != tuple(shape):
-        _SCRATCH["buf"] = np.empty(shape, dtype=np.uint8)
-    return _SCRATCH["buf"]
+def scratch(shape, name: str) -> np.ndarray:
+    """A uint8 buffer of ``shape`` reused by every frame of the calling thread, one per ``name`` (fresh 1080p
+    arrays cost more in page faults than the work that fills them)."""
+    buffers = _SCRATCH.__dict__.setdefault("buffers", {})
+    buf = buffers.get(name)
+    if buf is None or buf.shape != tuple(shape):
+        buf = buffers[name] = np.empty(shape, dtype=np.uint8)
+    return buf
 
 
 def camera_effects(image: np.ndarray, scene: SceneConfig, rng, out: np.ndarray | None = None) -> tuple[np.ndarray, int]:
@@ -166,7 +169,7 @@ def camera_effects(image: np.ndarray, scene: SceneConfig, rng, out: np.ndarray |
     out = np.empty_like(image) if out is None else out
     # up to sigma 0.8 a 3x3 kernel (the taps OpenCV's 5x5 adds hold < 2 % of the weight), else OpenCV's size
     ksize = (3, 3) if sigma <= 0.8 else (0, 0)
-    img = cv2.GaussianBlur(image, ksize, sigma, dst=_scratch(image.shape)) if sigma > 0.05 else image
+    img = cv2.GaussianBlur(image, ksize, sigma, dst=scratch(image.shape, "blur")) if sigma > 0.05 else image
     if noise_std > 0:  # exposure and noise in one saturating pass (blur and exposure commute)
         noise = noise_bank(img.size)[offset:offset + img.size].reshape(img.shape)
         gain = noise_std / _NOISE_UNIT

@@ -27,6 +27,14 @@ _PRIOR_SIGMA = {"log_focal": 0.5, "tilt": 0.2, "pan": 0.2, "log_height": 0.5, "r
 _BEHIND = 10.0  # residual for a mark end beyond the horizon
 
 
+def mean_mark_row(marks) -> float:
+    """The mean image row (px) of the marks' end points: where a lane width is measured (``fit_camera``)."""
+    ends, _ = as_marks(marks)
+    if len(ends) == 0:
+        raise ValueError("mean_mark_row: no mark")
+    return float(ends[..., 1].mean())
+
+
 def as_marks(marks) -> tuple[np.ndarray, np.ndarray]:
     """Validate marks -> ``(N, 2, 2)`` end points (px) and ``(N,)`` lengths (m)."""
     ends, lengths = [], []

@@ -43,7 +43,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..geometry import CameraModel
-from .marks import as_marks, mark_lengths
+from .marks import as_marks, mark_lengths, mean_mark_row
 
 PARAMETERS = ("focal", "tilt", "pan", "height", "roll", "pp_u", "pp_v")
 # prior scales (internal units: log focal, rad, rad, log height, rad, px, px); the prior weight multiplies them
@@ -158,8 +158,9 @@ def fit_camera(start: CameraModel, marks=(), *, parallel_lines=None, perpendicul
         if parallel_lines is None or len(parallel_lines) < 2:
             raise ValueError("fit_camera: a lane width needs two or more road-parallel lines")
         if lane_row is None:
-            lane_row = float(ends[..., 1].mean()) if lengths.size else 0.75 * start.image_size[1]
+            lane_row = mean_mark_row(marks) if marks else 0.75 * start.image_size[1]
     x0 = _x0(start)
+    pp_free = bool(mask[5] or mask[6])
     sig = _PRIOR_SIGMA[mask]
     n_res = lengths.size + sum(len(g[0]) for g in groups) + (lane_width is not None)
 
@@ -177,7 +178,7 @@ def fit_camera(start: CameraModel, marks=(), *, parallel_lines=None, perpendicul
             parts.append(np.where(np.isfinite(rel), rel, _BEHIND))
         M = cam.P[:, :3]
         for L, anchors, sigma, direction in groups:
-            if x[5] != x0[5] or x[6] != x0[6]:  # anchors follow a free principal point
+            if pp_free:  # the anchors follow the principal point
                 anchors = line_anchors(L, cam.principal_point)
             parts.append(line_vp_sines(L, anchors, M @ direction) / sigma)
         if lane_width is not None:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..calibration.joint import calibrate_jointly
-from ..calibration.marks import mark_errors
+from ..calibration.marks import mark_errors, mean_mark_row
 from ..calibration.robust import mean_lane_width
 from ..calibration.session import calibrate_from_marks, lines_intersection, split_marks, start_from_vp1
 from ..io.brnocompspeed import distance_marks, load_gt_data, load_system_result
@@ -79,18 +79,12 @@ def _joint(args, gt, start, marks, to_vp1):
                              f"{len(gt['laneDivLines'])} (laneDivLines){' and --no-lane-vp drops them' if args.no_lane_vp else ''}")
         if not (args.lane_width > 0 and args.lane_width_sigma > 0):
             raise ValueError(f"--lane-width and --lane-width-sigma must be > 0, got {args.lane_width}, {args.lane_width_sigma}")
-        fit, _ = split_marks(to_vp1, args.fit_fraction, args.seed)
         print(f"lane width {args.lane_width:g} m (+-{100 * args.lane_width_sigma:g} %) between neighbouring lane "
-              f"dividing lines, at the fit distances' mean image row; at the start "
-              f"{mean_lane_width(start, lanes, _mark_row([marks[i] for i in fit])):.3f} m")
+              f"dividing lines, at the fit distances' mean image row")
     return calibrate_jointly(start, marks, to_vp1, fit_fraction=args.fit_fraction, seed=args.seed, lane_lines=lanes,
                              measurement_lines=ml, fit_roll=True if args.fit_roll else None, lane_width=args.lane_width,
                              sigma_lane_width=args.lane_width_sigma, free_principal_point=args.free_pp)
 
-
-def _mark_row(marks) -> float:
-    """The mean image row (px) of the marks' ends: where the joint fit measures the lane width."""
-    return float(np.mean([[m[0][1], m[1][1]] for m in marks]))
 
 
 def candidate_rows(result, start_name: str, refined_name: str, fit_marks, held_marks) -> list[dict]:
@@ -145,9 +139,9 @@ def run_calibrate(args) -> int:
         print(f"{part:<20} {w['n']:>3} {_pct(w['mean'])} {_pct(w['median'])} {_pct(w['p95'])} {_pct(w['max'])}")
     print(f"\ndecision: {result.message}")
     if getattr(args, "lane_width", None) is not None:
-        row = _mark_row([marks[i] for i in result.fit])
-        print(f"mean lane width of the WRITTEN camera: {mean_lane_width(cam, gt['laneDivLines'], row):.3f} m "
-              f"(given {args.lane_width:g} m)")
+        row = mean_mark_row(fit_marks)  # where the fit measured it
+        print(f"mean lane width: at the start {mean_lane_width(result.start, gt['laneDivLines'], row):.3f} m, "
+              f"of the WRITTEN camera {mean_lane_width(cam, gt['laneDivLines'], row):.3f} m (given {args.lane_width:g} m)")
     print(describe(cam))
     write_calibration(cam, args.out)
     rolled = abs(cam.roll) > 1e-12

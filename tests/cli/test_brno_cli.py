@@ -278,7 +278,7 @@ def test_calibrate_with_a_lane_width_and_a_free_principal_point(brno_reference_s
     assert r.returncode == 0, r.stderr
     rep = json.loads(report.read_text())
     assert "lane width 3.5 m" in rep["model"] and "pp_u, pp_v" in rep["model"] and "principal point free" in rep["model"]
-    assert "lane width 3.5 m (+-5 %)" in r.stdout and "mean lane width of the WRITTEN camera" in r.stdout
+    assert "lane width 3.5 m (+-5 %)" in r.stdout and "of the WRITTEN camera" in r.stdout
     # the start's lane width as printed, recomputed from the start camera and the session's lines
     from centerloc3d.calibration.robust import mean_lane_width
     from centerloc3d.io.brnocompspeed import distance_marks, load_system_result
