@@ -159,6 +159,9 @@ class AppearanceSection:
     jpeg_quality: Range = field(default_factory=lambda: Range(85, 95), metadata=spec(ge=10, le=100))
     sky_light: Range = field(default_factory=lambda: Range(0.0, 0.0), metadata=spec(ge=0, le=1, doc=(
         "light from an overcast sky (lambert shading): + sky_light (1 + n_z) / 2, roofs and bonnets brighter than sides")))
+    sky_sheen: float = field(default=0.0, metadata=spec(ge=0, le=2, doc=(
+        "clear coat under that sky (lambert shading): the paint of 'detailed' vehicles adds sky_sheen x sky_light x "
+        "n_z to its lit colour, whatever the paint (a black bonnet looks grey); 0 = none")))
     contact_shadow: Range = field(default_factory=lambda: Range(0.0, 0.0), metadata=spec(ge=0, le=1, doc=(
         "darkening of the ground under each vehicle (simgen.shadows; 0 = none)")))
     sun_shadow: Range = field(default_factory=lambda: Range(0.0, 0.0), metadata=spec(ge=0, le=1, doc=(

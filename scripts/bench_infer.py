@@ -33,8 +33,11 @@ and issue 14's video target (>= 25 frames/s) is read from them when present.
 In the same run, the reference: the bare ResNet-50 backbone at 512x512,
 batch 1, compiled by ``torch.compile`` (inductor, channels-last, freezing), and
 the ratio of the paper network's pipeline latency with the best runtime to it
-(issue 14's target: <= 1.0). Absolute times move with the machine's load; the
-ratios measured in one run much less.
+(issue 14's target: <= 1.0), timed in alternation (pipeline, backbone,
+pipeline, ...; ``--paired`` pairs, the median of the pairs' ratios) so that a
+change of the machine's load during the run reaches both sides; the rows'
+medians, timed minutes apart, are printed beside it. Absolute times move with
+the machine's load; the ratios measured in one run much less.
 
 Prints a table and writes ``runs/bench_infer/results.json``. About 3-5 minutes
 on a 2-core machine (compilation and the ONNX export of ResNet-50 take most).
@@ -144,6 +147,27 @@ def load_predictor(ckpt: Path, runtime: str, onnx=None):
     return Predictor.from_checkpoint(ckpt, device="cpu", runtime=runtime, dynamic_batch=True)
 
 
+def paired_ms(fn_a, fn_b, warmup: int, repeat: int, pause_s: float = 0.02) -> dict:
+    """``fn_a`` and ``fn_b`` timed in alternation (a, b, a, b, ...; ``warmup`` untimed pairs first), so that both
+    see the same machine at the same moments: ``{"a_ms", "b_ms"}`` medians (ms) and ``"ratio"``, the median of the
+    pairs' a / b. Each call starts after an untimed pause of ``pause_s``, so that the thread pools of the other
+    (torch's OpenMP workers spin after a parallel region) are asleep again and neither is timed in the other's
+    wake."""
+    import statistics
+
+    a, b = [], []
+    with torch.no_grad():
+        for i in range(warmup + repeat):
+            for fn, samples in ((fn_a, a), (fn_b, b)):
+                time.sleep(pause_s)
+                t0 = time.perf_counter()
+                fn()
+                if i >= warmup:
+                    samples.append((time.perf_counter() - t0) * 1e3)
+    return {"a_ms": statistics.median(a), "b_ms": statistics.median(b),
+            "ratio": statistics.median(x / y for x, y in zip(a, b)), "pairs": repeat}
+
+
 def pipeline_parts(pred, image, P, warmup: int, repeat: int) -> tuple[dict, dict]:
     """Timings of the pipeline's two other parts, as :class:`Predictor` runs them: preprocessing (crop, resize or
     letterbox, normalisation of one frame) and decoding (peaks, 3D back-projection) of the network's outputs."""
@@ -188,8 +212,9 @@ def bench_network(name: str, ckpt: Path, runtime: str, args, onnx=None) -> dict:
             "peak_rss_mb_so_far": peak_rss_mb()}
 
 
-def bench_compiled_backbone(args) -> dict:
-    """The reference: ResNet-50 (CenterLoc3D's backbone) at 512x512, batch 1, torch.compile'd."""
+def bench_compiled_backbone(args) -> tuple[dict, object]:
+    """The reference: ResNet-50 (CenterLoc3D's backbone) at 512x512, batch 1, torch.compile'd; its row and a
+    callable that runs it once (None when compiling failed)."""
     import torch._inductor.config as inductor_config
 
     from centerloc3d.model import CenterLoc3D
@@ -198,6 +223,7 @@ def bench_compiled_backbone(args) -> dict:
     backbone = CenterLoc3D.from_config({"backbone": "resnet50"}).backbone.eval().to(memory_format=torch.channels_last)
     x = torch.randn(1, 3, 512, 512).contiguous(memory_format=torch.channels_last)
     row = {"network": "bare_resnet50_backbone_512", "runtime": "torch.compile"}
+    run = None
     eager = time_ms(lambda: backbone(x), args.warmup, args.repeat)
     row["eager_latency_ms"] = eager["median_ms"]
     t0 = time.perf_counter()
@@ -209,12 +235,13 @@ def bench_compiled_backbone(args) -> dict:
         row["setup_s"] = time.perf_counter() - t0
         t = time_ms(lambda: compiled(x), args.warmup, args.repeat)
         row.update(network_latency_ms=t["median_ms"], network_latency_min_ms=t["min_ms"])
+        run = lambda: compiled(x)  # noqa: E731
     except Exception as exc:  # torch.compile needs a working C++ toolchain
         row["error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}"
     finally:
         inductor_config.freezing = False
     row["peak_rss_mb_so_far"] = peak_rss_mb()
-    return row
+    return row, run
 
 
 def make_video(folder: Path, frames: int) -> Path:
@@ -267,6 +294,8 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=6)
     ap.add_argument("--batch", type=int, default=4, help="batch of the throughput measurement")
+    ap.add_argument("--paired", type=int, default=12,
+                    help="pairs (paper pipeline, compiled backbone) timed in alternation for the ratio")
     ap.add_argument("--video-frames", type=int, default=48, help="frames of the generated video")
     ap.add_argument("--paper-video-frames", type=int, default=12, help="frames of it the paper network predicts")
     ap.add_argument("--out", type=Path, default=ROOT / "runs" / "bench_infer")
@@ -301,7 +330,7 @@ def main(argv=None) -> int:
                 print(f"  {name:<20} {runtime:<16} network {r['network_latency_ms']:7.1f} ms  "
                       f"pipeline {r['pipeline_latency_ms']:7.1f} ms (preprocessing {r['preprocess_ms']:.1f}, decoding "
                       f"{r['decode_ms']:.1f})  {r['throughput_images_per_s']:6.2f} img/s", flush=True)
-        ref = bench_compiled_backbone(args)
+        ref, run_ref = bench_compiled_backbone(args)
         print(f"  reference: compiled bare ResNet-50 backbone "
               f"{ref.get('network_latency_ms', float('nan')):.1f} ms (eager {ref['eager_latency_ms']:.1f} ms)"
               + (f"  FAILED: {ref['error']}" if "error" in ref else ""), flush=True)
@@ -324,15 +353,24 @@ def main(argv=None) -> int:
                   flush=True)
         paper = [r for r in rows if r["network"] == "paper_resnet50_512"]
         best = min(paper, key=lambda r: r["pipeline_latency_ms"])
+        paired = None
+        if run_ref is not None:  # the target's ratio: the best paper pipeline and the reference in alternation
+            pred = load_predictor(ckpts["paper_resnet50_512"], best["runtime"],
+                                  int8.get("paper_resnet50_512") if best["runtime"].endswith("int8") else None)
+            image, P = test_frame("paper_resnet50_512")
+            paired = paired_ms(lambda: pred([image], [P]), run_ref, args.warmup, args.paired)
+            del pred
+            print(f"  paired: {best['runtime']} paper pipeline {paired['a_ms']:.1f} ms, compiled backbone "
+                  f"{paired['b_ms']:.1f} ms, ratio {paired['ratio']:.2f} (median of {paired['pairs']} pairs)", flush=True)
         e2e.append(bench_end_to_end("paper_resnet50_512", ckpts["paper_resnet50_512"], video, best["runtime"],
                                     args.paper_video_frames, work,
                                     int8.get("paper_resnet50_512") if best["runtime"].endswith("int8") else None))
     ref_ms = ref.get("network_latency_ms")
-    ratio = best["pipeline_latency_ms"] / ref_ms if ref_ms else None
+    ratio = None if paired is None else paired["ratio"]
     demo_e2e = [r for r in e2e if r["network"] == "demo" and "fps" in r]
     trained_e2e = [r for r in e2e if r["network"] == "demo (trained)" and "fps" in r]
     summary = {"best_runtime_paper": best["runtime"], "paper_pipeline_ms": best["pipeline_latency_ms"],
-               "compiled_backbone_ms": ref_ms, "ratio_pipeline_over_compiled_backbone": ratio,
+               "compiled_backbone_ms": ref_ms, "ratio_pipeline_over_compiled_backbone": ratio, "paired": paired,
                "demo_end_to_end_fps_best": max((r["fps"] for r in demo_e2e), default=None),
                "demo_end_to_end_fps": {r["runtime"] + ("" if r["overlap"] else " sequential"): r["fps"]
                                        for r in e2e if r["network"] == "demo" and "fps" in r},
@@ -362,7 +400,9 @@ def main(argv=None) -> int:
           "decoding + 3D + writing; reader/writer threads beside the network unless 'sequential')")
     print()
     if ratio is not None:
-        print(f"paper network pipeline ({best['runtime']}) / compiled bare ResNet-50 backbone: {ratio:.2f}x (target <= 1.0)")
+        print(f"paper network pipeline ({best['runtime']}) / compiled bare ResNet-50 backbone: {ratio:.2f}x, the median "
+              f"of {paired['pairs']} pairs timed in alternation (target <= 1.0; the rows' medians, timed apart: "
+              f"{best['pipeline_latency_ms'] / ref_ms:.2f}x)")
     if summary["demo_end_to_end_fps_best"] is not None:
         print(f"demo network end to end on a video, untrained weights (K detections a frame): "
               f"{summary['demo_end_to_end_fps_best']:.1f} frames/s")

@@ -218,7 +218,7 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
         placed.append((box_parts(veh.dims, np.random.default_rng(0)), pose_matrix(veh.center, veh.dims, veh.yaw)))
     light = sample_light(scene, rng["look"])
     a = scene.appearance
-    light["sky"] = a.sky_light.sample(rng["ground"])
+    light["sky"], light["sheen"] = a.sky_light.sample(rng["ground"]), a.sky_sheen
     contact, sun = a.contact_shadow.sample(rng["ground"]), a.sun_shadow.sample(rng["ground"])
     t1 = time.perf_counter()
     out = renderer.render(camera, world, placed, light, shadows=a.shadows)

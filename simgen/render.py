@@ -228,11 +228,13 @@ class Renderer:
                                                                            wrapS=GL_REPEAT, wrapT=GL_REPEAT))
         return self._textures[name]
 
-    def _mesh(self, positions, faces, normals, uv, color, texture, roughness, metallic, double_sided, shade=None):
+    def _mesh(self, positions, faces, normals, uv, color, texture, roughness, metallic, double_sided, shade=None,
+              sheen=None):
         pr = self.pr
         colors = None
         if shade is not None:  # lambert: the lit colour per vertex, the material only carries the texture
-            rgb = np.clip(np.asarray(color[:3], dtype=np.float32) * shade[:, None], 0.0, 1.0)
+            rgb = np.asarray(color[:3], dtype=np.float32) * shade[:, None]
+            rgb = np.clip(rgb if sheen is None else rgb + sheen[:, None], 0.0, 1.0)
             colors = np.concatenate([rgb, np.ones((len(rgb), 1), dtype=np.float32)], 1)
             color = (1.0, 1.0, 1.0, 1.0)
         material = pr.MetallicRoughnessMaterial(baseColorFactor=np.asarray(color, dtype=np.float32),
@@ -271,28 +273,31 @@ class Renderer:
                 normals = np.repeat(m.face_normals, 3, axis=0) @ pose[:3, :3].T
                 faces = np.arange(len(positions)).reshape(-1, 3)
                 items.append(("vehicle", int(k), positions, faces, normals, None,
-                              (part.color, None, part.roughness, part.metallic, False), part.glow))
+                              (part.color, None, part.roughness, part.metallic, False), (part.glow, part.gloss)))
         surfaces = sorted(world.surfaces, key=lambda srf: not srf.occluder)  # stable: occluders first
         for srf in surfaces:
             items.append(("occluder" if srf.occluder else "world", None, srf.positions, srf.faces, srf.normals, srf.uv,
-                          (srf.color, srf.texture, srf.roughness, srf.metallic, not srf.closed), 0.0))
+                          (srf.color, srf.texture, srf.roughness, srf.metallic, not srf.closed), (0.0, 0.0)))
         to_sun = sun_direction(light)
-        sky = float(light.get("sky", 0.0))
+        sky, sheen_gain = float(light.get("sky", 0.0)), float(light.get("sheen", 0.0))
         vehicle_nodes = [[] for _ in vehicles]
         occluders = []
         n = len(items)
-        for i, (kind, k, positions, faces, normals, uv, mat, glow) in enumerate(items):
+        for i, (kind, k, positions, faces, normals, uv, mat, (glow, gloss)) in enumerate(items):
             offset = C - np.array([0.0, 0.0, _ORDER_BASE + (n - i) * _ORDER_STEP])
             pose = np.eye(4)
             pose[:3, 3] = offset
-            shade = None
+            shade = sheen = None
             if self.shading == "lambert":
                 lit = np.clip(np.asarray(normals) @ to_sun, 0.0, None) if mat[4] is False else np.abs(np.asarray(normals) @ to_sun)
                 shade = amb + LAMBERT_GAIN * light["sun_intensity"] * lit
                 if sky > 0:  # overcast sky: light from above, none from below
-                    shade = shade + sky * 0.5 * (1.0 + np.clip(np.asarray(normals)[:, 2], -1.0, 1.0))
+                    up = np.clip(np.asarray(normals)[:, 2], -1.0, 1.0)
+                    shade = shade + sky * 0.5 * (1.0 + up)
+                    if gloss > 0 and sheen_gain > 0:  # clear coat: upward faces mirror the bright sky
+                        sheen = (sheen_gain * gloss * sky * np.clip(up, 0.0, None)).astype(np.float32)
                 shade = np.maximum(shade, glow).astype(np.float32)  # lamps: lit whatever the light
-            node = scene.add(self._mesh(positions - offset, faces, normals, uv, *mat, shade=shade), pose=pose)
+            node = scene.add(self._mesh(positions - offset, faces, normals, uv, *mat, shade=shade, sheen=sheen), pose=pose)
             if kind == "vehicle":
                 vehicle_nodes[k].append(node)
             elif kind == "occluder":

@@ -62,6 +62,7 @@ class Part:
     roughness: float
     name: str
     glow: float = 0.0  # lamps: the least shading factor of the part in the lambert shading (1: as bright as its colour)
+    gloss: float = 0.0  # clear-coat paint: how much of an overcast sky its upward faces reflect (lambert shading; 0-1)
 
 
 def _check_dims(dims) -> np.ndarray:

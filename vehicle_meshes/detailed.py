@@ -13,10 +13,14 @@ see real vehicles:
 - windscreen and rear window that reflect the (overcast) sky: a light grey
   that varies per vehicle, while side windows stay dark;
 - white number plates front and rear, dark wheel arches;
+- clear-coat paint (``Part.gloss`` 1 on every painted part): with a scene's
+  ``appearance.sky_sheen`` its upward faces mirror an overcast sky;
 - trucks: rigid (cab + box) or, from 12 m, tractor and semi-trailer with a gap;
   buses with a reflecting windscreen.
 """
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -68,11 +72,15 @@ _CAR_SHAPES = {
 }
 
 
+def _clear_coat(parts: list[Part], paint: tuple) -> list[Part]:
+    """``parts`` with the parts painted ``paint`` (``(rgba, metallic, roughness)``) glossy: they mirror the sky."""
+    rgba = tuple(float(c) for c in paint[0])
+    return [replace(p, gloss=1.0) if p.color == rgba else p for p in parts]
+
+
 def _lamps(parts: list[Part], rng: np.random.Generator) -> list[Part]:
     """``parts`` with the head lights lit (daytime running lights: 80 % of vehicles) and the tail lights glowing
     faintly; takes exactly one uniform draw."""
-    from dataclasses import replace
-
     on = float(rng.uniform()) < 0.8
     glow = {"headlight": 1.0 if on else 0.0, "taillight": 0.5 if on else 0.0}
     return [replace(p, glow=glow.get(p.name.rsplit("_", 1)[0], 0.0)) for p in parts]
@@ -132,7 +140,7 @@ def detailed_car(l, w, h, rng: np.random.Generator, body: str | None = None) -> 
     parts += _plates(l, w, zc + 0.30 * span)
     front_over, rear_over = max(0.19 * l, r + 0.05), max(0.19 * l, r + 0.05)
     parts += _wheels([l / 2 - front_over, -l / 2 + rear_over], r, w)
-    return parts
+    return _clear_coat(parts, paint)
 
 
 def detailed_truck(l, w, h, rng: np.random.Generator) -> list[Part]:
@@ -170,7 +178,7 @@ def detailed_truck(l, w, h, rng: np.random.Generator) -> list[Part]:
         rear = -l / 2 + max(0.2 * (cargo_front + l / 2), r + 0.1)
         axles += [rear, rear + 2 * r + 0.15] if l >= 7.0 else [rear]
     parts += _wheels(axles, r, w)
-    return parts
+    return _clear_coat(_clear_coat(parts, paint), cargo_paint)
 
 
 def detailed_bus(l, w, h, rng: np.random.Generator) -> list[Part]:
@@ -178,6 +186,7 @@ def detailed_bus(l, w, h, rng: np.random.Generator) -> list[Part]:
     from .builders import _bus
 
     parts = _bus(l, w, h, rng)
+    parts = [replace(p, gloss=1.0) if p.name in ("body", "roof") else p for p in parts]
     glass = sky_glass(rng)
     parts = [_part(p.mesh, glass, p.name) if p.name == "window_front" else p for p in parts]
     zc = 0.6 * min(0.5, 0.18 * h, 0.08 * l)  # as in the bus builder: the plates sit just above its bumpers

@@ -1,6 +1,7 @@
 """Vehicle shadows on the ground (simgen.shadows), the sky light, and rendering at a scale (camera.render_scale)."""
 import dataclasses
 
+import cv2
 import numpy as np
 import pytest
 
@@ -89,6 +90,31 @@ def test_sky_light_brightens_roofs_more_than_sides(tmp_path, small_scene_yaml):
     gain = b.image[vehicles].astype(float).sum(-1) / np.maximum(a.image[vehicles].astype(float).sum(-1), 1)
     # shade 0.3 -> 0.3 + 0.4 (1 + n_z) / 2: x(1 + 1.33 (1 + n_z) / 2), 1.67 on sides, 2.33 on roofs (before clipping)
     assert np.percentile(gain, 95) > 2.0 and 1.5 < np.median(gain) < 2.4
+
+
+def test_glossy_paint_mirrors_the_overcast_sky_on_its_upward_faces_only(tmp_path, small_scene_yaml):
+    """Clear coat under an overcast sky (appearance.sky_sheen): + 0.6 x sky x n_z on the paint of 'detailed'
+    vehicles, whatever its colour; glass, tyres, trim and the sides stay as they were; labels and masks do not change."""
+    from simgen.frame import make_frame
+    from simgen.render import Renderer
+
+    matte_scene = _scene(tmp_path, small_scene_yaml, sun_intensity=0.0, ambient=0.3, sky_light=0.4)
+    scene = dataclasses.replace(matte_scene, appearance=dataclasses.replace(matte_scene.appearance, sky_sheen=0.6))
+    cam = scene.camera_model()
+    with Renderer(cam.image_size) as renderer:
+        glossy = make_frame(scene, cam, 0, 1, renderer)
+        matte = make_frame(matte_scene, cam, 0, 1, renderer)
+    assert np.array_equal(glossy.instances, matte.instances)
+    for a, b in zip(glossy.annotation.objects, matte.annotation.objects):
+        assert np.array_equal(a.vertex2d, b.vertex2d)
+    diff = glossy.image.astype(int) - matte.image.astype(int)
+    vehicles = glossy.instances > 0
+    edges = cv2.dilate(vehicles.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0  # + the pixels multisampling blends
+    assert np.all(diff[~edges] == 0) and diff.min() >= 0 and diff[vehicles].sum() > 0  # it only adds, on vehicles
+    added = diff[vehicles].max(-1)
+    # a roof (n_z = 1) gains 0.6 x 0.4 = 0.24 of white, 61 grey levels, unless its colour already clips at white
+    assert 55 <= np.percentile(added, 99) <= 64
+    assert np.mean(added == 0) > 0.3  # sides, glass, lamps, wheels and white paint that clips stay the same
 
 
 def test_scaled_camera_maps_pixel_centres_like_an_area_resize():

@@ -43,6 +43,8 @@ def test_every_car_body_fills_its_box_and_has_glass_lamps_plates_wheels(body):
     assert sum(n.startswith("wheel_") for n in names) == 4
     glass = {p.name: np.mean(p.color[:3]) for p in parts if p.name.startswith("window_")}
     assert glass["window_front"] > 0.4 > glass["window_left"]  # the windscreen reflects the sky, the sides stay dark
+    glossy = {p.name for p in parts if p.gloss > 0}  # the paint has a clear coat; glass, trim, lamps, tyres have not
+    assert glossy == {"body", "cabin"}, (body, glossy)
 
 
 def test_cabin_length_follows_the_body_type():
@@ -75,6 +77,7 @@ def test_semi_trailer_has_a_gap_and_a_bogie_rigid_truck_has_not():
         cargo = next(p for p in parts if p.name == "cargo").mesh.vertices
         assert cab[:, 1].min() - cargo[:, 1].max() >= gap_min - 1e-9
         assert sum(p.name.startswith("wheel_") for p in parts) == wheels
+        assert {p.name for p in parts if p.gloss > 0} >= {"cab", "cargo", "cab_upper"}
 
 
 def test_lamps_glow_on_most_vehicles():
