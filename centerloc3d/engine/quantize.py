@@ -112,7 +112,11 @@ def float_output_nodes(model, keep_head_convs_float: bool = True) -> list[str]:
 
 def quantize_model(float_onnx, out, calib_inputs, keep_head_convs_float: bool = True, metadata: dict | None = None) -> Path:
     """Write the INT8 (QDQ, per-channel weights, uint8 activations, min/max calibration on ``calib_inputs``) model of
-    ``float_onnx`` to ``out`` (atomically); its metadata is the float model's plus ``metadata``."""
+    ``float_onnx`` to ``out`` (atomically); its metadata is the float model's plus ``metadata``.
+
+    A ReLU that follows a quantised node is folded into that node's output range (onnxruntime's default; the
+    ReLU and its quantise / dequantise pair leave the graph): ResNet-50 at 512x512 runs 11 % faster than with the
+    ReLUs kept (``QDQKeepRemovableActivations``; median of 12 calls of each in alternation, 2-core AMX CPU)."""
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
@@ -129,7 +133,7 @@ def quantize_model(float_onnx, out, calib_inputs, keep_head_convs_float: bool = 
             quantize_static(str(prepared), str(tmp), FrameReader(calib_inputs), quant_format=QuantFormat.QDQ,
                             per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
                             nodes_to_exclude=exclude, calibrate_method=CalibrationMethod.MinMax,
-                            extra_options={"QDQKeepRemovableActivations": True})
+                            extra_options={})
             meta = {e.key: e.value for e in source.metadata_props}
             meta.update({f"centerloc3d.{k}": str(v) for k, v in (metadata or {}).items()})
             meta["centerloc3d.float_nodes"] = ",".join(exclude)
