@@ -39,7 +39,7 @@ change of the machine's load during the run reaches both sides; the rows'
 medians, timed minutes apart, are printed beside it. Absolute times move with
 the machine's load; the ratios measured in one run much less.
 
-Prints a table and writes ``runs/bench_infer/results.json``. About 3-5 minutes
+Prints a table and writes ``runs/bench_infer/results.json``. About 2-5 minutes
 on a 2-core machine (compilation and the ONNX export of ResNet-50 take most).
 """
 from __future__ import annotations

@@ -72,10 +72,10 @@ _CAR_SHAPES = {
 }
 
 
-def _clear_coat(parts: list[Part], paint: tuple) -> list[Part]:
-    """``parts`` with the parts painted ``paint`` (``(rgba, metallic, roughness)``) glossy: they mirror the sky."""
-    rgba = tuple(float(c) for c in paint[0])
-    return [replace(p, gloss=1.0) if p.color == rgba else p for p in parts]
+def _clear_coat(parts: list[Part], *paints) -> list[Part]:
+    """``parts`` with those painted in one of ``paints`` (rgba colours) glossy: their upward faces mirror the sky."""
+    colors = {tuple(float(c) for c in rgba) for rgba in paints}
+    return [replace(p, gloss=1.0) if p.color in colors else p for p in parts]
 
 
 def _lamps(parts: list[Part], rng: np.random.Generator) -> list[Part]:
@@ -140,7 +140,7 @@ def detailed_car(l, w, h, rng: np.random.Generator, body: str | None = None) -> 
     parts += _plates(l, w, zc + 0.30 * span)
     front_over, rear_over = max(0.19 * l, r + 0.05), max(0.19 * l, r + 0.05)
     parts += _wheels([l / 2 - front_over, -l / 2 + rear_over], r, w)
-    return _clear_coat(parts, paint)
+    return _clear_coat(parts, paint[0])
 
 
 def detailed_truck(l, w, h, rng: np.random.Generator) -> list[Part]:
@@ -178,7 +178,7 @@ def detailed_truck(l, w, h, rng: np.random.Generator) -> list[Part]:
         rear = -l / 2 + max(0.2 * (cargo_front + l / 2), r + 0.1)
         axles += [rear, rear + 2 * r + 0.15] if l >= 7.0 else [rear]
     parts += _wheels(axles, r, w)
-    return _clear_coat(_clear_coat(parts, paint), cargo_paint)
+    return _clear_coat(parts, paint[0], cargo_paint[0])
 
 
 def detailed_bus(l, w, h, rng: np.random.Generator) -> list[Part]:
@@ -186,7 +186,7 @@ def detailed_bus(l, w, h, rng: np.random.Generator) -> list[Part]:
     from .builders import _bus
 
     parts = _bus(l, w, h, rng)
-    parts = [replace(p, gloss=1.0) if p.name in ("body", "roof") else p for p in parts]
+    parts = _clear_coat(parts, next(p.color for p in parts if p.name == "body"))  # the body's paint, its roof's too
     glass = sky_glass(rng)
     parts = [_part(p.mesh, glass, p.name) if p.name == "window_front" else p for p in parts]
     zc = 0.6 * min(0.5, 0.18 * h, 0.08 * l)  # as in the bus builder: the plates sit just above its bumpers

@@ -132,8 +132,7 @@ def quantize_model(float_onnx, out, calib_inputs, keep_head_convs_float: bool = 
         with atomic_path(out) as tmp:
             quantize_static(str(prepared), str(tmp), FrameReader(calib_inputs), quant_format=QuantFormat.QDQ,
                             per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                            nodes_to_exclude=exclude, calibrate_method=CalibrationMethod.MinMax,
-                            extra_options={})
+                            nodes_to_exclude=exclude, calibrate_method=CalibrationMethod.MinMax)
             meta = {e.key: e.value for e in source.metadata_props}
             meta.update({f"centerloc3d.{k}": str(v) for k, v in (metadata or {}).items()})
             meta["centerloc3d.float_nodes"] = ",".join(exclude)

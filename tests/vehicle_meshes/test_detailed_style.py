@@ -78,6 +78,8 @@ def test_semi_trailer_has_a_gap_and_a_bogie_rigid_truck_has_not():
         assert cab[:, 1].min() - cargo[:, 1].max() >= gap_min - 1e-9
         assert sum(p.name.startswith("wheel_") for p in parts) == wheels
         assert {p.name for p in parts if p.gloss > 0} >= {"cab", "cargo", "cab_upper"}
+    bus = vehicle_parts("Bus", (11.0, 2.6, 3.0), "detailed", np.random.default_rng(0))
+    assert {p.name for p in bus if p.gloss > 0} == {"body", "roof"}  # the paint, not the windows, lamps or tyres
 
 
 def test_lamps_glow_on_most_vehicles():
