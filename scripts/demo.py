@@ -5,8 +5,9 @@
    dash period of 12 m, read off the rendered markings' geometry), written as the official
    calibration XML; that file is the camera the frames are generated with (`camera.calib_file`).
 2. Synthetic frames of two scenes (scene A's view and the pan-0 edge case, rendered at 384x224; the
-   network sees rows 48-224 resized to 384x160): a training set (train / val splits) and a held-out test
-   set rendered with other seeds (with ``--selection N``, also a separate validation set).
+   network sees rows 48-224 resized to 384x160): a training set (train / val splits; 8-16 vehicles requested
+   per frame) and a held-out test set rendered with other seeds and the scenes' own traffic (4-9 vehicles;
+   with ``--selection N``, also a separate validation set).
 3. Validation of the datasets (`simgen check`).
 4. Training of configs/demo.yaml (resumed when run again); the configuration was chosen on validation data
    (the val split and a separate validation set, ``--no-test --selection 200``), never on the test set.
@@ -29,6 +30,9 @@ CONFIG = ROOT / "configs" / "demo.yaml"
 SCENES = {"demo_A": 0, "demo_pan0": 1}  # scene -> seed of its training frames
 TEST_SEED, SELECTION_SEED = 1000, 2000  # + the scene's seed: the held-out test frames, a separate validation set
 TRAIN_FRAMES, TEST_FRAMES = 600, 50
+# richer training frames: more vehicles requested per frame than the scenes' 4-9 (which the held-out test and
+# validation frames keep), more instances a step for the same rendering and training time (README, "The demo")
+TRAIN_TRAFFIC = {"vehicles": [8, 16]}
 TARGETS = {"AP3D@0.5": 0.5, "P_loc": 0.95}
 REAL = ROOT.parent / "shared" / "reference"
 
@@ -56,10 +60,13 @@ def lane_line_points(scene) -> tuple[list, list, list]:
     return [(X(x1, ya), X(x1, yb)), (X(x2, ya), X(x2, yb))], [X(x1, ya), X(x1, ya + period)], period
 
 
-def calibrate_scenes(traffic: dict | None = None) -> dict:
+def calibrate_scenes(traffic: dict | None = None, train_traffic: dict | None = None) -> tuple[dict, dict]:
     """VWL per demo scene -> OUT/calib/{name}.xml and OUT/scenes/{name}.yaml (camera.calib_file).
 
-    ``traffic``: keys that replace those of each scene's ``traffic`` section (the tries of the README).
+    ``traffic``: keys that replace those of each scene's ``traffic`` section (the tries of the README), for
+    every frame; ``train_traffic``: keys replacing them in the training frames only (OUT/scenes/train/,
+    e.g. another type mix), the held-out test and validation frames keep the scene's traffic.
+    Returns ``({name: scene file of the held-out frames}, {name: scene file of the training frames})``.
     """
     import yaml
 
@@ -68,9 +75,9 @@ def calibrate_scenes(traffic: dict | None = None) -> dict:
     from centerloc3d.io.svld3d import write_calibration
     from centerloc3d.scene import load_scene
 
-    scenes = {}
+    scenes, train_scenes = {}, {}
     (OUT / "calib").mkdir(parents=True, exist_ok=True)
-    (OUT / "scenes").mkdir(parents=True, exist_ok=True)
+    (OUT / "scenes" / "train").mkdir(parents=True, exist_ok=True)
     for name in SCENES:
         source = ROOT / "scenes" / f"{name}.yaml"
         scene = load_scene(source)
@@ -85,11 +92,18 @@ def calibrate_scenes(traffic: dict | None = None) -> dict:
         data["description"] = f"{data.get('description', name)}; camera calibrated by VWL ({xml.name})"
         path = OUT / "scenes" / f"{name}.yaml"
         path.write_text(yaml.safe_dump(data, sort_keys=False))
+        train_scenes[name] = path
+        if train_traffic:
+            data["camera"]["calib_file"] = f"../../calib/{xml.name}"
+            data["traffic"] = {**data["traffic"], **train_traffic}
+            train_scenes[name] = OUT / "scenes" / "train" / f"{name}.yaml"
+            train_scenes[name].write_text(yaml.safe_dump(data, sort_keys=False))
+            print(f"   {name}: training frames with traffic {json.dumps(train_traffic)} ({train_scenes[name]})")
         used = load_scene(path).camera_model()
         print(f"   {name}: focal {used.focal:.3f} px (true {true.focal}), tilt {used.tilt:.6f} ({true.tilt}), "
               f"pan {used.pan:.6f} ({true.pan}), height {used.height:.5f} m ({true.height}) -> {xml}")
         scenes[name] = path
-    return scenes
+    return scenes, train_scenes
 
 
 def run_config(config: Path, cpu_bf16: str | None = None, override: dict | None = None) -> Path:
@@ -161,6 +175,10 @@ def main(argv=None) -> int:
                     help="replace the config's schedule.cpu_bf16 (e.g. false: float32 on any CPU)")
     ap.add_argument("--traffic", type=json.loads, default=None, metavar="JSON",
                     help='keys replacing those of the demo scenes\' traffic section, e.g. \'{"style": "box"}\'')
+    ap.add_argument("--train-traffic", type=json.loads, default=TRAIN_TRAFFIC, metavar="JSON",
+                    help="keys replacing the traffic section in the training frames only (train / val split); "
+                         f"the held-out test and validation frames keep the scenes' traffic (default: "
+                         f"'{json.dumps(TRAIN_TRAFFIC)}'; '{{}}': the scenes' own)")
     ap.add_argument("--override", type=json.loads, default=None, metavar="JSON",
                     help='keys merged into the training config, e.g. \'{"loss": {"class_weights": null}}\'')
     ap.add_argument("--no-test", action="store_true",
@@ -178,10 +196,10 @@ def main(argv=None) -> int:
         print(f"== 0. this machine and {CONFIG.name} on it", flush=True)
         sh(bindir / "centerloc3d", "info", "--config", config)
     print("== 1. VWL calibration of each camera from two lane lines (3.5 m apart) and one 12 m dash period", flush=True)
-    scenes = calibrate_scenes(args.traffic)
+    scenes, train_scenes = calibrate_scenes(args.traffic, args.train_traffic)
     print(f"== 2. synthetic frames: {TRAIN_FRAMES} training + {TEST_FRAMES} held-out test frames per scene", flush=True)
     for name, seed in SCENES.items():
-        sh(bindir / "simgen", "generate", "--scene", scenes[name], "--num", TRAIN_FRAMES, "--out", OUT / "data",
+        sh(bindir / "simgen", "generate", "--scene", train_scenes[name], "--num", TRAIN_FRAMES, "--out", OUT / "data",
            "--seed", seed, "--workers", 2, "--quiet")
         sh(bindir / "simgen", "generate", "--scene", scenes[name], "--num", TEST_FRAMES, "--out", OUT / "test",
            "--seed", TEST_SEED + seed, "--workers", 2, "--quiet")

@@ -89,6 +89,9 @@ class ScheduleSection:
     early_stop_patience: int = field(default=7, metadata=spec(ge=1))
     steps_per_epoch: int | None = field(default=None, metadata=spec(ge=1, doc="cap on steps per epoch (fast configs)"))
     grad_clip: float | None = field(default=None, metadata=spec(gt=0))
+    ema_decay: float | None = field(default=None, metadata=spec(gt=0, lt=1, doc=(
+        "validate, draw and save the exponential moving average of the weights over the steps, with this decay "
+        "(engine/weight_average.py; e.g. 0.99: about the last 100 steps); None: the trained weights")))
     max_nonfinite_steps: int = field(default=10, metadata=spec(ge=1, doc="stop after this many non-finite losses in a row"))
     amp: bool = field(default=True, metadata=spec(doc="automatic mixed precision (float16) when CUDA is present"))
     cpu_bf16: bool | str = field(default="auto", metadata=spec(

@@ -47,6 +47,7 @@ from .checkpoint import load_checkpoint, model_state, rng_state, save_checkpoint
 from .config import TrainConfig
 from .precision import describe as describe_precision
 from .precision import training_precision
+from .weight_average import WeightAverage
 
 log = logging.getLogger(__name__)
 
@@ -178,6 +179,7 @@ class Trainer:
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, find_unused_parameters=True)
         self.criterion = CenterLoc3DLoss.from_config(cfg.loss)
         s = cfg.schedule
+        self.average = WeightAverage(self.model, s.ema_decay) if s.ema_decay else None
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
         self.scheduler = self._build_scheduler()
         cuda = self.device.type == "cuda"
@@ -239,8 +241,16 @@ class Trainer:
         except RuntimeError as exc:
             raise ValueError(f"{path}: weights do not fit this model ({str(exc).splitlines()[0]})") from None
 
+    @property
+    def eval_model(self) -> torch.nn.Module:
+        """The weights validated, drawn and saved as ``model``: the running average with ``schedule.ema_decay``,
+        else the trained model (unwrapped)."""
+        return self.model if self.average is None else self.average.module
+
     def state(self) -> dict:
-        return {"model": model_state(self.net), "optimizer": self.optimizer.state_dict(),
+        averaged = {} if self.average is None else {"model_trained": model_state(self.net),
+                                                    "ema_updates": self.average.updates}
+        return {"model": model_state(self.eval_model), **averaged, "optimizer": self.optimizer.state_dict(),
                 "scheduler": self.scheduler.state_dict(), "scaler": self.scaler.state_dict(),
                 "epoch": self.epoch, "step": self.step, "best": self.best, "bad_epochs": self.bad_epochs,
                 "rng": rng_state(), "config": self.cfg.to_dict()}
@@ -248,7 +258,13 @@ class Trainer:
     def resume(self) -> None:
         """Continue from ``out_dir/last.pt``."""
         state = load_checkpoint(self.out / "last.pt")
-        self.model.load_state_dict(state["model"])
+        if (self.average is None) != ("model_trained" not in state):
+            raise ValueError(f"{self.out / 'last.pt'}: written {'with' if 'model_trained' in state else 'without'} "
+                             f"schedule.ema_decay, resumed {'with' if self.average is not None else 'without'} it")
+        self.model.load_state_dict(state.get("model_trained", state["model"]))
+        if self.average is not None:
+            self.average.module.load_state_dict(state["model"])
+            self.average.updates = int(state["ema_updates"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.scheduler.load_state_dict(state["scheduler"])
         self.scaler.load_state_dict(state["scaler"])
@@ -295,6 +311,8 @@ class Trainer:
         lr = self.optimizer.param_groups[0]["lr"]
         self.scaler.step(self.optimizer)
         self.scaler.update()
+        if self.average is not None:
+            self.average.update(self.model)
         self._advance_lr()
         return lr
 
@@ -378,13 +396,14 @@ class Trainer:
         Runs the unwrapped model: a DDP forward on unequal shards would leave a rank waiting for the others.
         """
         self._sync_buffers()
-        self.model.eval()
+        model = self.eval_model
+        model.eval()
         loader = self._loader(self.val_ds, [i for batch in self.validation_batches() for i in batch],
                               self.cfg.schedule.batch_size)
         total, n = 0.0, 0
         for images, targets, metas in loader:
             _base(self.val_ds).note_skipped(metas)
-            loss, _ = self.losses(images, targets, net=self.model)
+            loss, _ = self.losses(images, targets, net=model)
             total, n = total + float(loss) * len(images), n + len(images)
         self.model.train()
         if self.world > 1:
@@ -458,10 +477,11 @@ class Trainer:
         from ..decode import decode
         from .visualize import draw_prediction_vs_truth
 
-        self.model.eval()  # rank 0 alone draws: the unwrapped model, a DDP forward would wait for the other ranks
+        model = self.eval_model
+        model.eval()  # rank 0 alone draws: the unwrapped model, a DDP forward would wait for the other ranks
         with torch.no_grad():
             images, targets, _ = collate([self.val_ds[i] for i in range(n)])
-            out = self.model(images.to(self.device).to(memory_format=self.memory_format))
+            out = model(images.to(self.device).to(memory_format=self.memory_format))
             dets = decode({k: v.float() for k, v in out.items()}, targets["P"], torch.eye(3).expand(n, 3, 3),
                           K=self.cfg.eval.K, score_threshold=self.cfg.eval.score_threshold,
                           one_class_per_peak=self.cfg.eval.one_class_per_peak)

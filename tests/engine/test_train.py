@@ -92,8 +92,9 @@ def test_two_epochs_write_checkpoints_logs_and_tensorboard(make_config, tmp_path
 
 
 @pytest.mark.parametrize("schedule", ["", ", lr_schedule: cosine, warmup_steps: 3",
-                                      ", lr_schedule: step, step_epochs: [2], cpu_bf16: true"],
-                         ids=["plateau", "cosine", "step-bf16"])
+                                      ", lr_schedule: step, step_epochs: [2], cpu_bf16: true",
+                                      ", lr_schedule: step, step_epochs: [2], ema_decay: 0.9"],
+                         ids=["plateau", "cosine", "step-bf16", "step-ema"])
 def test_a_killed_run_resumes_with_the_uninterrupted_losses(make_config, tmp_path, schedule):
     epochs = 6
     config = make_config(epochs=epochs, lr=1e-3, schedule=schedule)
