@@ -12,7 +12,14 @@ bare pyrender scene (ground plane + 12 boxes, flat shader, one colour+depth
 pass, ``OffscreenRenderer.render``) measured before and after the generator,
 ``generate(..., workers=1)`` end to end (its rate, and the start-up-free rate
 from the difference of a short and a long run), and the frame loop with the
-renderer's fast read-back off and on (``Renderer(fast=False/True)``).
+renderer's fast read-back off and on (``Renderer(fast=False/True)``). The
+target's ratio is then timed in alternation (``--pairs``, 5): a bare pass, a
+``generate`` of as many frames into a fresh folder (start-up included), the
+next bare pass, ...; each ``generate`` is divided by the mean of the bare
+passes on its two sides and the ratio printed is the median of these pairs
+(the bare pass alone moves between 11 and 15.6 frames/s within a run here, so
+one generator run set against bare passes timed a minute apart says 0.53x or
+0.71x of the same code).
 """
 from __future__ import annotations
 
@@ -99,7 +106,19 @@ def frame_loop_rate(scene_path: Path, frames: int, fast: bool, backend: str = "e
         return frames / (time.perf_counter() - t0), frames / (time.process_time() - c0)
 
 
-def renderer_limit(scene_path: Path, tmp: Path, frames: int, backend: str) -> dict:
+def paired_ratios(bare_rate, generate_rate, pairs: int) -> list[float]:
+    """``pairs`` ratios ``generate_rate() / mean(bare before, bare after)``, the calls alternating
+    (bare, generate, bare, generate, ..., bare: ``pairs + 1`` bare passes); each callable returns frames/s."""
+    bare = [bare_rate()]
+    ratios = []
+    for _ in range(pairs):
+        g = generate_rate()
+        bare.append(bare_rate())
+        ratios.append(g / (0.5 * (bare[-2] + bare[-1])))
+    return ratios
+
+
+def renderer_limit(scene_path: Path, tmp: Path, frames: int, backend: str, pairs: int = 5) -> dict:
     """The generator at 1920x1080 against the bare pass, measured in the same run (see the module doc).
 
     Rates per wall second and per CPU second of this process (every thread,
@@ -107,6 +126,7 @@ def renderer_limit(scene_path: Path, tmp: Path, frames: int, backend: str) -> di
     process): on a machine shared with another job the CPU-time rates move
     much less than the wall-clock ones.
     """
+    import statistics
     import time
 
     from centerloc3d.scene import load_scene
@@ -124,7 +144,14 @@ def renderer_limit(scene_path: Path, tmp: Path, frames: int, backend: str) -> di
     loop = {fast: frame_loop_rate(scene_path, max(2, frames // 3), fast, backend) for fast in (False, True)}
     bare.append(bare_pass_rate(camera, frames, backend))
     (n0, t0, c0), (n1, t1, c1) = runs[short], runs[frames]
-    return {"bare": sum(b[0] for b in bare) / len(bare), "bare_cpu": sum(b[1] for b in bare) / len(bare),
+    count = iter(range(pairs))
+
+    def generate_rate() -> float:
+        r = generate(scene_path, frames, tmp / f"pair_{next(count)}", seed=0, workers=1, backend=backend, progress=False)
+        return r.written / r.seconds
+
+    ratios = paired_ratios(lambda: bare_pass_rate(camera, frames, backend)[0], generate_rate, pairs) if pairs else []
+    return {"paired_ratios": ratios, "paired": statistics.median(ratios) if ratios else float("nan"),"bare": sum(b[0] for b in bare) / len(bare), "bare_cpu": sum(b[1] for b in bare) / len(bare),
             "bare_runs": [b[0] for b in bare], "generate": n1 / t1, "generate_cpu": n1 / c1,
             "generate_startup_free": (n1 - n0) / (t1 - t0) if t1 > t0 else float("nan"),
             "generate_startup_free_cpu": (n1 - n0) / (c1 - c0) if c1 > c0 else float("nan"),
@@ -139,11 +166,12 @@ def main() -> None:
     p.add_argument("--frames", type=int, default=60)
     p.add_argument("--limit-frames", type=int, default=24, help="frames of the generator-vs-bare-pass comparison")
     p.add_argument("--no-table", action="store_true", help="only the comparison with the bare pass")
+    p.add_argument("--pairs", type=int, default=5, help="generator runs timed in alternation with bare passes (target's ratio)")
     p.add_argument("--backend", default="egl")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        m = renderer_limit(scene_at((1920, 1080), tmp), tmp, args.limit_frames, args.backend)
+        m = renderer_limit(scene_at((1920, 1080), tmp), tmp, args.limit_frames, args.backend, args.pairs)
         bare, bare_cpu = m["bare"], m["bare_cpu"]
         print(f"1920x1080, same run: bare one-pass pyrender scene {bare:.2f} frames/s, {bare_cpu:.2f} per CPU second "
               f"(wall, before/between/after: {' '.join(f'{v:.2f}' for v in m['bare_runs'])})")
@@ -154,8 +182,12 @@ def main() -> None:
                            ("frame loop (no encode/write), fast read-back on", "loop_fast_on")):
             print(f"  {label:<46}{m[key]:>9.2f}{m[key] / bare:>7.2f}x{m[key + '_cpu']:>11.2f}"
                   f"{m[key + '_cpu'] / bare_cpu:>7.2f}x")
-        print(f"generator / bare pass ratio: {m['generate'] / bare:.2f}x wall, {m['generate_cpu'] / bare_cpu:.2f}x CPU time "
-              f"(target >= 0.6)")
+        print(f"generator / bare pass ratio, one run against the mean of the bare passes: {m['generate'] / bare:.2f}x wall, "
+              f"{m['generate_cpu'] / bare_cpu:.2f}x CPU time")
+        if m["paired_ratios"]:
+            print(f"generator / bare pass ratio, timed in alternation ({m['frames']} frames each, start-up included): "
+                  f"{m['paired']:.2f}x, the median of {len(m['paired_ratios'])} pairs "
+                  f"({' '.join(f'{r:.2f}' for r in m['paired_ratios'])}) (target >= 0.6)")
     if args.no_table:
         return
     print(f"{'size':>10} {'workers':>7} {'frames/s':>9} | per frame (ms): scene render labels effects | encode write "

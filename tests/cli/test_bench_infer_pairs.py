@@ -1,23 +1,10 @@
 """scripts/bench_infer.py's target ratio: the paper pipeline and the reference timed in alternation (paired_ms)."""
-import sys
-from pathlib import Path
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
-def _bench_infer():
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        import bench_infer
-    finally:
-        sys.path.pop(0)
-    return bench_infer
-
-
-def test_pairs_alternate_and_the_ratio_is_the_median_of_the_pairs(monkeypatch):
+def test_pairs_alternate_and_the_ratio_is_the_median_of_the_pairs(monkeypatch, script):
     """On a fake clock: a takes 3, 3, 30 (one disturbed call), b takes 1, 1, 1 units after two warm-up pairs; the
     pairs' ratios are 3, 3, 30: median 3, where the ratio of separate means would say 12."""
-    bench_infer = _bench_infer()
+    bench_infer = script("bench_infer")
     clock = [0.0]
     calls = []
     a_times, b_times = iter([9.0, 9.0, 3.0, 3.0, 30.0]), iter([9.0, 9.0, 1.0, 1.0, 1.0])

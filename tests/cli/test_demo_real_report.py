@@ -1,5 +1,4 @@
 """scripts/demo_real.py's real-frame report: our hand boxes, in 2D (projected 3D boxes) and in 3D (lifted boxes)."""
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,17 +10,9 @@ from centerloc3d.io.svld3d import Annotation, ObjectLabel, read_calibration, wri
 from centerloc3d.metrics.hand_boxes import read_hand_boxes
 from centerloc3d.metrics.iou import iou2d
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
 @pytest.fixture
-def demo_real(svld3d_dir):
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        import demo_real
-    finally:
-        sys.path.pop(0)
-    return demo_real
+def demo_real(svld3d_dir, script):
+    return script("demo_real")
 
 
 def _write(folder: Path, frame: str, objects) -> None:

@@ -1,6 +1,5 @@
 """scripts/demo.py's scene files: each camera calibrated by VWL from its own lane lines, the training frames'
 traffic replaced (--train-traffic) while the held-out frames keep the scenes' own."""
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,19 +10,10 @@ from centerloc3d.scene import load_scene
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _demo():
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        import demo
-    finally:
-        sys.path.pop(0)
-    return demo
-
-
 @pytest.mark.parametrize("train_traffic", [{"vehicles": [8, 16]}, {}], ids=["richer", "scenes-own"])
 def test_training_and_held_out_scenes_share_the_calibrated_camera_and_differ_only_in_traffic(tmp_path, monkeypatch,
-                                                                                           train_traffic):
-    demo = _demo()
+                                                                                           train_traffic, script):
+    demo = script("demo")
     monkeypatch.setattr(demo, "OUT", tmp_path)
     held_out, training = demo.calibrate_scenes(None, train_traffic)
     assert set(held_out) == set(training) == set(demo.SCENES)
