@@ -151,7 +151,8 @@ def renderer_limit(scene_path: Path, tmp: Path, frames: int, backend: str, pairs
         return r.written / r.seconds
 
     ratios = paired_ratios(lambda: bare_pass_rate(camera, frames, backend)[0], generate_rate, pairs) if pairs else []
-    return {"paired_ratios": ratios, "paired": statistics.median(ratios) if ratios else float("nan"),"bare": sum(b[0] for b in bare) / len(bare), "bare_cpu": sum(b[1] for b in bare) / len(bare),
+    return {"paired_ratios": ratios, "paired": statistics.median(ratios) if ratios else float("nan"),
+            "bare": sum(b[0] for b in bare) / len(bare), "bare_cpu": sum(b[1] for b in bare) / len(bare),
             "bare_runs": [b[0] for b in bare], "generate": n1 / t1, "generate_cpu": n1 / c1,
             "generate_startup_free": (n1 - n0) / (t1 - t0) if t1 > t0 else float("nan"),
             "generate_startup_free_cpu": (n1 - n0) / (c1 - c0) if c1 > c0 else float("nan"),

@@ -77,7 +77,7 @@ def calibrate_scenes(traffic: dict | None = None, train_traffic: dict | None = N
 
     scenes, train_scenes = {}, {}
     (OUT / "calib").mkdir(parents=True, exist_ok=True)
-    (OUT / "scenes" / "train").mkdir(parents=True, exist_ok=True)
+    (OUT / "scenes").mkdir(parents=True, exist_ok=True)
     for name in SCENES:
         source = ROOT / "scenes" / f"{name}.yaml"
         scene = load_scene(source)
@@ -97,6 +97,7 @@ def calibrate_scenes(traffic: dict | None = None, train_traffic: dict | None = N
             data["camera"]["calib_file"] = f"../../calib/{xml.name}"
             data["traffic"] = {**data["traffic"], **train_traffic}
             train_scenes[name] = OUT / "scenes" / "train" / f"{name}.yaml"
+            train_scenes[name].parent.mkdir(exist_ok=True)
             train_scenes[name].write_text(yaml.safe_dump(data, sort_keys=False))
             print(f"   {name}: training frames with traffic {json.dumps(train_traffic)} ({train_scenes[name]})")
         used = load_scene(path).camera_model()

@@ -10,6 +10,7 @@ from centerloc3d.io.svld3d import Annotation, ObjectLabel, read_calibration, wri
 from centerloc3d.metrics.hand_boxes import read_hand_boxes
 from centerloc3d.metrics.iou import iou2d
 
+
 @pytest.fixture
 def demo_real(svld3d_dir, script):
     return script("demo_real")
