@@ -261,9 +261,15 @@ class Trainer:
         if (self.average is None) != ("model_trained" not in state):
             raise ValueError(f"{self.out / 'last.pt'}: written {'with' if 'model_trained' in state else 'without'} "
                              f"schedule.ema_decay, resumed {'with' if self.average is not None else 'without'} it")
-        self.model.load_state_dict(state.get("model_trained", state["model"]))
+        try:
+            self.model.load_state_dict(state.get("model_trained", state["model"]))
+            if self.average is not None:
+                self.average.module.load_state_dict(state["model"])
+        except RuntimeError as exc:
+            raise ValueError(f"{self.out / 'last.pt'}: its weights do not fit this config's model "
+                             f"({str(exc).splitlines()[0]}); resume with the config it was trained with, "
+                             f"or train into another folder") from None
         if self.average is not None:
-            self.average.module.load_state_dict(state["model"])
             self.average.updates = int(state["ema_updates"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.scheduler.load_state_dict(state["scheduler"])

@@ -226,3 +226,14 @@ def test_a_crop_travels_from_the_config_to_the_checkpoint_predictor_and_evaluati
     path.write_text(path.read_text().replace("crop: [0.0, 0.25, 1.0, 1.0]", "crop: [0.0, 0.5, 1.0, 0.5]"))
     with pytest.raises(ConfigError, match="data.crop"):
         load_train_config(path)
+
+
+def test_resuming_with_another_network_is_refused_naming_the_checkpoint(make_config, tmp_path):
+    train(load_train_config(make_config(epochs=1)), tmp_path / "run", progress=False)
+    other = make_config(epochs=2, name="wide.yaml").read_text().replace("model: {", "model: {fpn_channels: 32, ", 1)
+    (tmp_path / "wide.yaml").write_text(other)
+    from centerloc3d.engine.train import Trainer
+
+    t = Trainer(load_train_config(tmp_path / "wide.yaml"), tmp_path / "run", progress=False)
+    with pytest.raises(ValueError, match=r"last\.pt: its weights do not fit this config's model"):
+        t.resume()
