@@ -13,26 +13,25 @@ from centerloc3d.engine.weight_average import WeightAverage
 
 def test_the_average_follows_the_warm_up_then_the_decay_by_hand():
     model = nn.Sequential(nn.Linear(1, 1, bias=False), nn.BatchNorm1d(1))
-    with torch.no_grad():
-        model[0].weight.fill_(1.0)
     avg = WeightAverage(model, decay=0.2)
-    assert avg.factor() == pytest.approx(2 / 11)  # the warm-up: min(0.2, 2 / 11)
-    expected = 1.0
+    assert avg.factor() == 0.0 and avg.updates == 0  # the first update copies
     for value in (3.0, -1.0, 5.0):
-        d = min(0.2, (1 + avg.updates + 1) / (10 + avg.updates + 1))
         with torch.no_grad():
             model[0].weight.fill_(value)
             model[1].running_mean.fill_(2 * value)
             model[1].num_batches_tracked.fill_(int(value) + 7)
         avg.update(model)
-        expected = d * expected + (1 - d) * value
-        assert avg.module[0].weight.item() == pytest.approx(expected, rel=1e-6)
         assert avg.module[1].num_batches_tracked.item() == int(value) + 7  # integer buffers copied
-    # by hand: d = 2/11, then 0.2 (3/12 and 4/13 exceed it): 1 -> 2/11 + (9/11) 3 = 29/11 -> 0.2 (29/11) - 0.8 = -3/11
-    # -> 0.2 (-3/11) + 0.8 x 5
+        if avg.updates == 1:
+            assert avg.module[0].weight.item() == 3.0 and avg.factor() == pytest.approx(2 / 11)
+    # by hand: 3 (copied) -> d = min(0.2, 2/11) = 2/11: (2/11) 3 - 9/11 = -3/11 -> d = min(0.2, 3/12) = 0.2:
+    # 0.2 (-3/11) + 0.8 x 5
+    assert avg.updates == 3
     assert avg.module[0].weight.item() == pytest.approx(0.2 * (-3 / 11) + 4.0, rel=1e-6)
-    assert avg.module[1].running_mean.item() != pytest.approx(10.0)  # averaged like the weights, not copied
+    assert avg.module[1].running_mean.item() == pytest.approx(2 * (0.2 * (-3 / 11) + 4.0), rel=1e-6)  # averaged too
     assert not any(p.requires_grad for p in avg.module.parameters())
+    avg.updates = 7  # as resume sets it
+    assert avg.updates == 7 and avg.factor() == pytest.approx(0.2)
 
 
 def test_bad_decay_is_refused():
