@@ -12,6 +12,7 @@ centres at half-integers while the camera model puts them at integers
 """
 from __future__ import annotations
 
+import functools
 import gc
 import os
 from dataclasses import dataclass
@@ -51,6 +52,56 @@ def _import_pyrender():
     import pyrender
 
     return pyrender
+
+
+def mip_chain(image: np.ndarray) -> list[np.ndarray]:
+    """Mip levels 1, 2, ... of an ``(H, W, C)`` uint8 image with power-of-two sides, down to 1x1.
+
+    Each level halves both sides (a side of 1 stays): the means of column
+    pairs first, then of row pairs, each rounded half up (``(a + b + 1) >> 1``).
+    These are the bytes Mesa's ``glGenerateMipmap`` writes (tested level by
+    level against it), so uploading them renders the same images without its
+    cost: ~65 ms on llvmpipe at a context's first call (its blit shader).
+    """
+    h, w = image.shape[:2]
+    if image.dtype != np.uint8 or h & (h - 1) or w & (w - 1):
+        raise ValueError(f"mip_chain needs a uint8 image with power-of-two sides, got {image.dtype} {h}x{w}")
+    levels, a = [], image.astype(np.uint16)
+    while a.shape[0] > 1 or a.shape[1] > 1:
+        if a.shape[1] > 1:
+            a = (a[:, 0::2] + a[:, 1::2] + 1) >> 1
+        if a.shape[0] > 1:
+            a = (a[0::2] + a[1::2] + 1) >> 1
+        levels.append(a.astype(np.uint8))
+    return levels
+
+
+@functools.cache
+def _mipmapped_texture_class(pr):
+    """A ``pyrender.Texture`` for RGB uint8 sources that uploads :func:`mip_chain`'s levels instead of calling
+    ``glGenerateMipmap`` (otherwise as pyrender's own ``_add_to_context``)."""
+    from OpenGL import GL
+
+    class MipmappedTexture(pr.Texture):
+        def _add_to_context(self):
+            if self._texid is not None:
+                raise ValueError("Texture already loaded into OpenGL context")
+            base = np.ascontiguousarray(self.source[::-1])  # OpenGL's rows run bottom up
+            self._texid = GL.glGenTextures(1)
+            GL.glBindTexture(GL.GL_TEXTURE_2D, self._texid)
+            GL.glPixelStorei(GL.GL_UNPACK_ALIGNMENT, 1)
+            for level, img in enumerate([base] + mip_chain(base)):
+                GL.glTexImage2D(GL.GL_TEXTURE_2D, level, GL.GL_RGB, img.shape[1], img.shape[0], 0, GL.GL_RGB,
+                                GL.GL_UNSIGNED_BYTE, img)
+            GL.glPixelStorei(GL.GL_UNPACK_ALIGNMENT, 4)
+            for key, value in ((GL.GL_TEXTURE_MAG_FILTER, self.sampler.magFilter),
+                               (GL.GL_TEXTURE_MIN_FILTER, self.sampler.minFilter),
+                               (GL.GL_TEXTURE_WRAP_S, self.sampler.wrapS), (GL.GL_TEXTURE_WRAP_T, self.sampler.wrapT)):
+                GL.glTexParameteri(GL.GL_TEXTURE_2D, key, value)
+            GL.glTexParameterfv(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_BORDER_COLOR, 255 * np.ones(4).astype(np.uint8))
+            GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+
+    return MipmappedTexture
 
 
 def camera_intrinsics_pose(camera: CameraModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -223,9 +274,9 @@ class Renderer:
             img = _TEXTURE_IMAGES.get(name)
             if img is None:  # fixed: textures never vary, so every renderer of the process shares the images
                 img = _TEXTURE_IMAGES[name] = procedural_texture(name, np.random.default_rng(sum(map(ord, name))))
-            self._textures[name] = self.pr.Texture(source=img, source_channels="RGB",
-                                                   sampler=self.pr.Sampler(magFilter=GL_LINEAR, minFilter=GL_LINEAR_MIPMAP_NEAREST,
-                                                                           wrapS=GL_REPEAT, wrapT=GL_REPEAT))
+            sampler = self.pr.Sampler(magFilter=GL_LINEAR, minFilter=GL_LINEAR_MIPMAP_NEAREST, wrapS=GL_REPEAT,
+                                      wrapT=GL_REPEAT)
+            self._textures[name] = _mipmapped_texture_class(self.pr)(source=img, source_channels="RGB", sampler=sampler)
         return self._textures[name]
 
     def _mesh(self, positions, faces, normals, uv, color, texture, roughness, metallic, double_sided, shade=None,
