@@ -138,6 +138,24 @@ class RenderOutput:
     coverage: np.ndarray | None = None
 
 
+def merge_pieces(pieces: list) -> tuple:
+    """One vehicle's parts as one triangle soup for the lambert shading, which reads every colour from the
+    vertices: ``pieces`` ``[(positions (V_i, 3), normals (V_i, 3), (rgba, texture None, roughness, metallic,
+    double_sided False), (glow, gloss))]`` -> the same tuple with ``(sum V_i, 4)`` rgba and ``(sum V_i,)`` glow and
+    gloss per vertex, the parts' triangles in their order (drawn in that order, as the parts were one by one).
+
+    One node a vehicle instead of one a part (a shaped car has 15-20): pyrender's cost per node (scene
+    graph, buffers, uniforms, draw call, twice a frame) was most of a small frame's time.
+    """
+    counts = [len(positions) for positions, _, _, _ in pieces]
+    positions = np.concatenate([piece[0] for piece in pieces])
+    normals = np.concatenate([piece[1] for piece in pieces])
+    rgba = np.repeat(np.array([piece[2][0] for piece in pieces], dtype=np.float64), counts, axis=0)
+    glow = np.repeat(np.array([piece[3][0] for piece in pieces], dtype=np.float64), counts)
+    gloss = np.repeat(np.array([piece[3][1] for piece in pieces], dtype=np.float64), counts)
+    return positions, normals, (rgba, None, 1.0, 0.0, False), (glow, gloss)
+
+
 class Renderer:
     """A reusable offscreen renderer for one image size.
 
@@ -284,7 +302,7 @@ class Renderer:
         pr = self.pr
         colors = None
         if shade is not None:  # lambert: the lit colour per vertex, the material only carries the texture
-            rgb = np.asarray(color[:3], dtype=np.float32) * shade[:, None]
+            rgb = np.asarray(color, dtype=np.float32)[..., :3] * shade[:, None]  # one rgba, or one per vertex
             rgb = np.clip(rgb if sheen is None else rgb + sheen[:, None], 0.0, 1.0)
             colors = np.concatenate([rgb, np.ones((len(rgb), 1), dtype=np.float32)], 1)
             color = (1.0, 1.0, 1.0, 1.0)
@@ -307,7 +325,9 @@ class Renderer:
         (nearest first), occluders, then the rest of the world in list order:
         near geometry first lets the depth test skip shading hidden pixels,
         and the pixels where coplanar surfaces meet far away come out the
-        same in every run.
+        same in every run. With the lambert shading each vehicle is one node
+        (its parts merged by :func:`merge_pieces`), with ``pbr`` one per part
+        (each its own material).
         """
         pr = self.pr
         amb = light["ambient"]
@@ -317,14 +337,19 @@ class Renderer:
         order = np.argsort([np.linalg.norm(pose[:3, 3] - C) for _, pose in vehicles], kind="stable")
         for k in order:
             parts, pose = vehicles[k]
+            pieces = []
             for part in parts:
                 m = part.mesh
                 # flat shading: one normal per face (smoothed normals put highlights in the middle of flat panels)
                 positions = m.vertices[m.faces].reshape(-1, 3) @ pose[:3, :3].T + pose[:3, 3]
                 normals = np.repeat(m.face_normals, 3, axis=0) @ pose[:3, :3].T
+                pieces.append((positions, normals, (part.color, None, part.roughness, part.metallic, False),
+                               (part.glow, part.gloss)))
+            if self.shading == "lambert" and pieces:
+                pieces = [merge_pieces(pieces)]
+            for positions, normals, mat, lamp in pieces:
                 faces = np.arange(len(positions)).reshape(-1, 3)
-                items.append(("vehicle", int(k), positions, faces, normals, None,
-                              (part.color, None, part.roughness, part.metallic, False), (part.glow, part.gloss)))
+                items.append(("vehicle", int(k), positions, faces, normals, None, mat, lamp))
         surfaces = sorted(world.surfaces, key=lambda srf: not srf.occluder)  # stable: occluders first
         for srf in surfaces:
             items.append(("occluder" if srf.occluder else "world", None, srf.positions, srf.faces, srf.normals, srf.uv,
@@ -345,7 +370,7 @@ class Renderer:
                 if sky > 0:  # overcast sky: light from above, none from below
                     up = np.clip(np.asarray(normals)[:, 2], -1.0, 1.0)
                     shade = shade + sky * 0.5 * (1.0 + up)
-                    if gloss > 0 and sheen_gain > 0:  # clear coat: upward faces mirror the bright sky
+                    if np.any(gloss > 0) and sheen_gain > 0:  # clear coat: upward faces mirror the bright sky
                         sheen = (sheen_gain * gloss * sky * np.clip(up, 0.0, None)).astype(np.float32)
                 shade = np.maximum(shade, glow).astype(np.float32)  # lamps: lit whatever the light
             node = scene.add(self._mesh(positions - offset, faces, normals, uv, *mat, shade=shade, sheen=sheen), pose=pose)

@@ -11,6 +11,7 @@ Meshes are small (a few hundred triangles) because rendering is CPU-bound.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,8 +88,23 @@ def _part(mesh, material, name) -> Part:
     return Part(mesh, tuple(float(c) for c in color), float(metallic), float(roughness), name)
 
 
+@functools.cache
+def _unit_box() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices (the corners of [0, 1]^3), faces and face normals of trimesh's box (read-only)."""
+    box = trimesh.creation.box(bounds=[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
+    arrays = box.vertices.copy(), box.faces.copy(), box.face_normals.copy()
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
+
+
 def _box(x0, x1, y0, y1, z0, z1) -> trimesh.Trimesh:
-    return trimesh.creation.box(bounds=[[x0, y0, z0], [x1, y1, z1]])
+    """``trimesh.creation.box(bounds=...)``'s mesh (the same vertices, by the same arithmetic), built without
+    its overhead: a shaped vehicle has 5-10 boxes and a frame dozens of vehicles."""
+    vertices, faces, normals = _unit_box()
+    lo = np.array([x0, y0, z0], dtype=np.float64)
+    return trimesh.Trimesh(vertices * (np.array([x1, y1, z1], dtype=np.float64) - lo) + lo, faces.copy(),
+                           face_normals=normals.copy(), process=False)
 
 
 def _hexahedron(corners) -> trimesh.Trimesh:
@@ -122,12 +138,24 @@ def _panel(quad, outward, shrink=0.86, depth=0.004) -> trimesh.Trimesh:
     return _hexahedron(np.concatenate([q - depth * n, q + depth * n]))
 
 
+@functools.cache
+def _unit_cylinder() -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and faces of trimesh's cylinder of radius 1 and height 1 (axis z, centred; read-only)."""
+    mesh = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=_WHEEL_SECTIONS)
+    arrays = mesh.vertices.copy(), mesh.faces.copy()
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
+
+
 def _wheel(x_center, y_center, radius, width) -> trimesh.Trimesh:
-    """A cylinder with its axis along x, standing on z = 0."""
-    mesh = trimesh.creation.cylinder(radius=radius, height=width, sections=_WHEEL_SECTIONS)
-    mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
-    mesh.apply_translation([x_center, y_center, -mesh.vertices[:, 2].min()])
-    return mesh
+    """A cylinder with its axis along x, standing on z = 0: the unit cylinder scaled to ``radius`` and
+    ``width``, turned a quarter about y (``(x, y, z) -> (z, y, -x)``) and moved onto the ground at
+    ``(x_center, y_center)``."""
+    unit, faces = _unit_cylinder()
+    vertices = np.column_stack([width * unit[:, 2] + x_center, radius * unit[:, 1] + y_center,
+                                radius - radius * unit[:, 0]])
+    return trimesh.Trimesh(vertices, faces.copy(), process=False)
 
 
 def _wheels(axles_y, radius, w) -> list[Part]:
