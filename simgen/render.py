@@ -182,6 +182,7 @@ class Renderer:
         if shading not in SHADINGS:
             raise ValueError(f"unknown shading {shading!r} (expected one of {SHADINGS})")
         self.shading = shading
+        self.merge_vehicles = True  # lambert: one node a vehicle (merge_pieces); False: one a part, as pbr draws
         select_backend(backend)
         self.pr = _import_pyrender()
         self.image_size = tuple(int(v) for v in image_size)
@@ -345,7 +346,7 @@ class Renderer:
                 normals = np.repeat(m.face_normals, 3, axis=0) @ pose[:3, :3].T
                 pieces.append((positions, normals, (part.color, None, part.roughness, part.metallic, False),
                                (part.glow, part.gloss)))
-            if self.shading == "lambert" and pieces:
+            if self.merge_vehicles and self.shading == "lambert" and pieces:
                 pieces = [merge_pieces(pieces)]
             for positions, normals, mat, lamp in pieces:
                 faces = np.arange(len(positions)).reshape(-1, 3)
