@@ -88,14 +88,19 @@ def _part(mesh, material, name) -> Part:
     return Part(mesh, tuple(float(c) for c in color), float(metallic), float(roughness), name)
 
 
+def _read_only(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Copies of ``arrays`` that cannot be written (the cached unit meshes are shared by every vehicle)."""
+    copies = tuple(np.array(a) for a in arrays)
+    for a in copies:
+        a.flags.writeable = False
+    return copies
+
+
 @functools.cache
 def _unit_box() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Vertices (the corners of [0, 1]^3), faces and face normals of trimesh's box (read-only)."""
     box = trimesh.creation.box(bounds=[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
-    arrays = box.vertices.copy(), box.faces.copy(), box.face_normals.copy()
-    for a in arrays:
-        a.flags.writeable = False
-    return arrays
+    return _read_only(box.vertices, box.faces, box.face_normals)
 
 
 def _box(x0, x1, y0, y1, z0, z1) -> trimesh.Trimesh:
@@ -142,10 +147,7 @@ def _panel(quad, outward, shrink=0.86, depth=0.004) -> trimesh.Trimesh:
 def _unit_cylinder() -> tuple[np.ndarray, np.ndarray]:
     """Vertices and faces of trimesh's cylinder of radius 1 and height 1 (axis z, centred; read-only)."""
     mesh = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=_WHEEL_SECTIONS)
-    arrays = mesh.vertices.copy(), mesh.faces.copy()
-    for a in arrays:
-        a.flags.writeable = False
-    return arrays
+    return _read_only(mesh.vertices, mesh.faces)
 
 
 def _wheel(x_center, y_center, radius, width) -> trimesh.Trimesh:
