@@ -172,7 +172,10 @@ class Renderer:
             pass skips pyrender's depth blit, depth read and depth
             linearisation in NumPy; the instance pass is scissored to the
             rectangle that holds every vehicle's projected vertices (2 px of
-            margin) and reads back only that rectangle. The images and
+            margin), drawn into a single-sample framebuffer of its own
+            (pyrender draws it with multisampling off, so the four samples
+            of its multisampled buffer only repeat the pixel's centre: 13.5
+            -> 4.4 ms at 1080p) and reads back only that rectangle. The images and
             instance masks are byte-identical to ``fast=False`` (pyrender's
             own ``OffscreenRenderer.render`` read-back), which the tests check.
     """
@@ -193,6 +196,8 @@ class Renderer:
         self._scissor = None  # (x, y, w, h) in OpenGL window coordinates (origin bottom left) or None
         self._readback: dict = {}  # reused read-back buffers per shape
         self._flipped = np.empty((self.image_size[1], self.image_size[0], 4), dtype=np.uint8)  # the colour pass, top down
+        self._instance_fb = self._instance_rb = None  # the instance pass's single-sample framebuffer (fast)
+        self.single_sample_instances = True
         self.fast = bool(fast) and self.renderer._platform.supports_framebuffers()
         if self.fast:
             self._install_fast_readback()
@@ -204,6 +209,10 @@ class Renderer:
         if r is not None:
             self.renderer = None
             r._platform.make_current()
+            if self._instance_fb is not None:
+                self._gl.glDeleteFramebuffers(1, [self._instance_fb])
+                self._gl.glDeleteRenderbuffers(2, list(self._instance_rb))
+                self._instance_fb = self._instance_rb = None
             r._renderer.delete()
             r._platform.delete_context()
             r._renderer = r._platform = None
@@ -229,6 +238,8 @@ class Renderer:
 
         def configure_viewport(flags):
             configure(flags)
+            if self._pass == "seg" and self.single_sample_instances:
+                GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._instance_framebuffer())
             if self._pass is not None and self._scissor is not None:
                 GL.glEnable(GL.GL_SCISSOR_TEST)  # the clear, the drawing and the blit stay inside
                 GL.glScissor(*self._scissor)
@@ -241,16 +252,41 @@ class Renderer:
         inner._configure_forward_pass_viewport = configure_viewport
         inner._read_main_framebuffer = read_main_framebuffer
 
+    def _instance_framebuffer(self) -> int:
+        """A single-sample framebuffer (RGBA8 + 24-bit depth) of the image size for the instance pass, made once."""
+        if self._instance_fb is None:
+            GL = self._gl
+            w, h = self.image_size
+            self._instance_rb = GL.glGenRenderbuffers(2)
+            for rb, fmt in zip(self._instance_rb, (GL.GL_RGBA8, GL.GL_DEPTH_COMPONENT24)):
+                GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, rb)
+                GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, fmt, w, h)
+            self._instance_fb = GL.glGenFramebuffers(1)
+            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._instance_fb)
+            GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_RENDERBUFFER, self._instance_rb[0])
+            GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT, GL.GL_RENDERBUFFER, self._instance_rb[1])
+        return self._instance_fb
+
     def _fast_read(self):
-        """Resolve the multisampled colour (as pyrender does) and read RGBA in OpenGL's row order; no depth."""
+        """Resolve the multisampled colour (as pyrender does) and read RGBA in OpenGL's row order; no depth.
+
+        The instance pass with ``single_sample_instances`` is read from its own
+        single-sample framebuffer, no resolve: pyrender draws that pass with
+        ``GL_MULTISAMPLE`` disabled, so each pixel's four samples hold the
+        value of its centre and the resolve returns it unchanged.
+        """
         GL, inner = self._gl, self.renderer._renderer
         w, h = inner._main_fb_dims
         x, y, rw, rh = self._scissor if self._scissor is not None else (0, 0, w, h)
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, inner._main_fb_ms)
-        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, inner._main_fb)
-        GL.glBlitFramebuffer(x, y, x + rw, y + rh, x, y, x + rw, y + rh, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR)
-        GL.glDisable(GL.GL_SCISSOR_TEST)
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, inner._main_fb)
+        if self._pass == "seg" and self.single_sample_instances:
+            GL.glDisable(GL.GL_SCISSOR_TEST)
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._instance_fb)
+        else:
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, inner._main_fb_ms)
+            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, inner._main_fb)
+            GL.glBlitFramebuffer(x, y, x + rw, y + rh, x, y, x + rw, y + rh, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR)
+            GL.glDisable(GL.GL_SCISSOR_TEST)
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, inner._main_fb)
         buf = self._readback.get((rh, rw))
         if buf is None:
             if len(self._readback) > 4:

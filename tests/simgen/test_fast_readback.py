@@ -1,4 +1,5 @@
-"""The renderer's fast read-back (no depth read, scissored instance pass) gives the bytes of pyrender's own path.
+"""The renderer's fast read-back (no depth read, an instance pass scissored and drawn into a single-sample
+framebuffer) gives the bytes of pyrender's own path.
 
 The reference is ``Renderer(fast=False)``: pyrender's ``OffscreenRenderer.render``
 with its depth read and linearisation and a full-image instance pass.
@@ -20,7 +21,9 @@ def _frames(scene, indices, fast: bool, **renderer):
     cam = scene.camera_model()
     with Renderer(cam.image_size, fast=fast, **renderer) as r:  # one offscreen context at a time (EGL)
         assert r.fast is fast
-        return [make_frame(scene, cam, 0, i, r) for i in indices]
+        frames = [make_frame(scene, cam, 0, i, r) for i in indices]
+        assert (r._instance_fb is not None) is fast  # the instance pass drew into its single-sample framebuffer
+        return frames
 
 
 def _assert_same_frames(ref, new):
