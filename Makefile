@@ -8,7 +8,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip --disable-pip-version-check -q
 STAMP := $(VENV)/.installed
-APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 libosmesa6 chromium
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libopengl0 libosmesa6 chromium gcc libc6-dev
 export PYOPENGL_PLATFORM ?= egl
 
 .PHONY: setup system-deps test demo demo-real bench-simgen bench-model bench-train bench-calib-sweep bench-calib bench-infer clean

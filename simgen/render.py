@@ -197,7 +197,7 @@ class Renderer:
         self._readback: dict = {}  # reused read-back buffers per shape
         self._flipped = np.empty((self.image_size[1], self.image_size[0], 4), dtype=np.uint8)  # the colour pass, top down
         self._instance_fb = self._instance_rb = None  # the instance pass's single-sample framebuffer (fast)
-        self.single_sample_instances = True
+        self.single_sample_instances = True  # fast: the instance pass in its own single-sample framebuffer (False: pyrender's)
         self.fast = bool(fast) and self.renderer._platform.supports_framebuffers()
         if self.fast:
             self._install_fast_readback()
