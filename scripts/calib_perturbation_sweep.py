@@ -16,7 +16,9 @@ calibration's vanishing-point form; pp kept):
 
 * vp1 moved by 15-45 px in a uniformly drawn direction;
 * vp2 moved by -1500..+1500 px along the line vp1 -> vp2 (the horizon; this
-  changes the focal length, ``f^2 = -(vp1 - pp) . (vp2 - pp)``);
+  changes the focal length, ``f^2 = -(vp1 - pp) . (vp2 - pp)``), drawn again
+  while the move leaves no focal (f^2 <= 0: a camera whose vp2 is close to the
+  image centre, as session5_left's);
 * the scale then set so that the perturbed start's mean relative error on all
   the session's distances is a target drawn in 10-12 % (larger or smaller
   than the best scale for that camera, by a drawn sign; distances are linear
@@ -55,6 +57,7 @@ SESSION = ROOT.parent / "shared" / "reference" / "brnocompspeed" / "session0_lef
 VP1_SHIFT_PX = (15.0, 45.0)
 VP2_SHIFT_PX = 1500.0
 START_ERROR = (0.10, 0.12)
+MAX_DRAWS = 100
 
 
 def mean_rel_error(calibration: dict, marks, image_size) -> float:
@@ -71,7 +74,13 @@ def perturb(calibration: dict, marks, image_size, seed: int, k: int) -> dict:
     angle = rng.uniform(0.0, 2.0 * math.pi)
     new_vp1 = vp1 + rng.uniform(*VP1_SHIFT_PX) * np.array([math.cos(angle), math.sin(angle)])
     horizon = (vp2 - vp1) / np.linalg.norm(vp2 - vp1)
-    new_vp2 = vp2 + rng.uniform(-VP2_SHIFT_PX, VP2_SHIFT_PX) * horizon
+    pp = np.asarray(calibration["pp"], float)
+    for _ in range(MAX_DRAWS):  # a vp2 with no focal (-(vp1 - pp) . (vp2 - pp) <= 0) is drawn again
+        new_vp2 = vp2 + rng.uniform(-VP2_SHIFT_PX, VP2_SHIFT_PX) * horizon
+        if -np.dot(new_vp1 - pp, new_vp2 - pp) > 0:
+            break
+    else:
+        raise ValueError(f"perturbation {k}: no vp2 within {VP2_SHIFT_PX} px admits a focal in {MAX_DRAWS} draws")
     target = rng.uniform(*START_ERROR)
     larger = bool(rng.integers(2))
     out = {"vp1": new_vp1, "vp2": new_vp2, "pp": np.asarray(calibration["pp"], float), "scale": float(calibration["scale"])}
