@@ -19,6 +19,7 @@ long syscall(long number, ...) {
     va_start(ap, number);
     for (int i = 0; i < 6; i++) a[i] = va_arg(ap, long);
     va_end(ap);
+#ifdef SYS_arch_prctl /* x86-64; elsewhere the shim passes everything on */
     if (number == SYS_arch_prctl && a[0] == ARCH_REQ_XCOMP_PERM) {
         errno = EPERM;
         return -1;
@@ -27,6 +28,7 @@ long syscall(long number, ...) {
         *(unsigned long *)a[1] = LEGACY_STATES;
         return 0;
     }
+#endif
     if (real == 0) real = (long (*)(long, ...))dlsym(RTLD_NEXT, "syscall");
     return real(number, a[0], a[1], a[2], a[3], a[4], a[5]);
 }

@@ -1,8 +1,11 @@
 """scripts/without_amx.sh: a command run as on a CPU without AMX (the Linux permission refused, oneDNN capped)."""
 import os
+import platform
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 WRAPPER = ROOT / "scripts" / "without_amx.sh"
@@ -35,6 +38,7 @@ def _run(code: str, wrapped: bool, **env) -> str:
     return res.stdout
 
 
+@pytest.mark.skipif(platform.machine() != "x86_64", reason="AMX and arch_prctl are x86-64's (the system call numbers here too)")
 def test_the_amx_permission_is_refused_and_other_system_calls_pass(tmp_path):
     out = _run(SYSCALLS, wrapped=True, TMPDIR=str(tmp_path)).split()
     assert out == ["-1", "1", "0", "3", "True", "AVX512_CORE_VNNI"]  # EPERM; x87 | SSE permitted; getpid passes
