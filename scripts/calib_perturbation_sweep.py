@@ -83,7 +83,7 @@ def perturb(calibration: dict, marks, image_size, seed: int, k: int) -> dict:
         raise ValueError(f"perturbation {k}: no vp2 within {VP2_SHIFT_PX} px admits a focal in {MAX_DRAWS} draws")
     target = rng.uniform(*START_ERROR)
     larger = bool(rng.integers(2))
-    out = {"vp1": new_vp1, "vp2": new_vp2, "pp": np.asarray(calibration["pp"], float), "scale": float(calibration["scale"])}
+    out = {"vp1": new_vp1, "vp2": new_vp2, "pp": pp, "scale": float(calibration["scale"])}
     base = out["scale"]
 
     def err(factor):
