@@ -197,7 +197,6 @@ class Renderer:
         self._readback: dict = {}  # reused read-back buffers per shape
         self._flipped = np.empty((self.image_size[1], self.image_size[0], 4), dtype=np.uint8)  # the colour pass, top down
         self._instance_fb = self._instance_rb = None  # the instance pass's single-sample framebuffer (fast)
-        self.single_sample_instances = True  # fast: the instance pass in its own single-sample framebuffer (False: pyrender's)
         self.fast = bool(fast) and self.renderer._platform.supports_framebuffers()
         if self.fast:
             self._install_fast_readback()
@@ -238,7 +237,7 @@ class Renderer:
 
         def configure_viewport(flags):
             configure(flags)
-            if self._pass == "seg" and self.single_sample_instances:
+            if self._pass == "seg":
                 GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._instance_framebuffer())
             if self._pass is not None and self._scissor is not None:
                 GL.glEnable(GL.GL_SCISSOR_TEST)  # the clear, the drawing and the blit stay inside
@@ -270,23 +269,22 @@ class Renderer:
     def _fast_read(self):
         """Resolve the multisampled colour (as pyrender does) and read RGBA in OpenGL's row order; no depth.
 
-        The instance pass with ``single_sample_instances`` is read from its own
-        single-sample framebuffer, no resolve: pyrender draws that pass with
+        The instance pass is read from its own single-sample framebuffer, no
+        resolve: pyrender draws that pass with
         ``GL_MULTISAMPLE`` disabled, so each pixel's four samples hold the
         value of its centre and the resolve returns it unchanged.
         """
         GL, inner = self._gl, self.renderer._renderer
         w, h = inner._main_fb_dims
         x, y, rw, rh = self._scissor if self._scissor is not None else (0, 0, w, h)
-        if self._pass == "seg" and self.single_sample_instances:
-            GL.glDisable(GL.GL_SCISSOR_TEST)
+        if self._pass == "seg":
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._instance_fb)
         else:
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, inner._main_fb_ms)
             GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, inner._main_fb)
             GL.glBlitFramebuffer(x, y, x + rw, y + rh, x, y, x + rw, y + rh, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR)
-            GL.glDisable(GL.GL_SCISSOR_TEST)
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, inner._main_fb)
+        GL.glDisable(GL.GL_SCISSOR_TEST)
         buf = self._readback.get((rh, rw))
         if buf is None:
             if len(self._readback) > 4:

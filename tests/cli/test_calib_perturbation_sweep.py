@@ -20,8 +20,8 @@ def test_every_perturbed_start_admits_a_focal_and_is_repeatable(brno_reference_s
         assert -np.dot(start["vp1"] - pp, start["vp2"] - pp) > 0
         moved = np.linalg.norm(start["vp1"] - cal["vp1"])
         assert sweep.VP1_SHIFT_PX[0] - 1e-9 <= moved <= sweep.VP1_SHIFT_PX[1] + 1e-9
-        err = sweep.mean_rel_error(start, marks, (1920, 1080))
-        assert sweep.START_ERROR[0] - 1e-6 <= err <= sweep.START_ERROR[1] + 1e-6 or err > sweep.START_ERROR[1]
+        # the drawn target error (10-12 %), or more where the moved vanishing points alone are off by more
+        assert sweep.mean_rel_error(start, marks, (1920, 1080)) >= sweep.START_ERROR[0] - 1e-6
     again = sweep.perturb(cal, marks, (1920, 1080), 0, 5)
     assert all(np.array_equal(np.asarray(again[key]), np.asarray(starts[5][key])) for key in again)
 
