@@ -137,6 +137,10 @@ class TrafficSection:
     min_gap: float = field(default=2.0, metadata=spec(ge=0, doc="m between consecutive vehicles"))
     yaw_std: float = field(default=0.0, metadata=spec(ge=0, le=0.3, doc="rad; 0 = the paper's yaw-0 assumption"))
     lateral_std: float = field(default=0.2, metadata=spec(ge=0, le=1, doc="m around the lane centre"))
+    size_jitter: float = field(default=0.0, metadata=spec(ge=0, lt=0.5, doc=(
+        "each vehicle's (l, w, h) times one factor drawn uniformly from [1 - j, 1 + j] (after its carriageway's "
+        "size_scale), so that a vehicle's size in the image does not tell where it stands; 0: no draw, frames as "
+        "without the key")))
     mix: dict[str, float] = field(default_factory=lambda: {"Car": 0.88, "Truck": 0.04, "Bus": 0.08},
                                   metadata=spec(ge=0, choices=VEHICLE_TYPES))
     style: str = field(default="box", metadata=spec(choices=VEHICLE_STYLES))

@@ -66,7 +66,11 @@ road:
     - {lanes: 3, direction: toward, offset: 3.24, size_scale: 0.9}
     - {lanes: 2, direction: away, offset: 18.75, size_scale: 0.8}
   shoulder: 1.0
-traffic: {vehicles: [6, 16], congestion: [0.0, 0.4], style: detailed, lateral_std: 0.15}
+# size_jitter: each vehicle's size times U(0.85, 1.15), so that a car's size in the image does not tell where it stands
+# (without it a model trained here placed cars drawn 0.9x smaller 0.37 m too near, 1.1x larger 0.24 m too far:
+# scripts/size_position_bias.py; on our three real frames its cars sat a median 0.5-0.6 m too near); chosen on those
+# three frames, bfloat16 round 0, two training seeds each (README, "Where a car stands, read off its size")
+traffic: {vehicles: [6, 16], congestion: [0.0, 0.4], style: detailed, lateral_std: 0.15, size_jitter: 0.15}
 # overcast: light mostly from the sky (roofs, bonnets and windscreens brighter than the sides), a soft dark
 # contact shadow under every vehicle, no sun shadows; the plate already carries the real camera's noise
 appearance: {sun_elevation: [40, 80], sun_intensity: [0.5, 1.2], ambient: [0.35, 0.5], sky_light: [0.3, 0.5],

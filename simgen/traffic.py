@@ -9,7 +9,8 @@ Placement, per frame:
 
 1. ``n = round(traffic.vehicles)`` vehicles and a congestion ``c`` in [0, 1];
 2. per vehicle: type (``traffic.mix``), dimensions (the size priors, times the
-   ``size_scale`` of the lane's carriageway), a lane
+   ``size_scale`` of the lane's carriageway and, with ``traffic.size_jitter`` j > 0,
+   one factor ``U(1 - j, 1 + j)`` on all three, drawn last), a lane
    (uniform over ``road.lane_centers()``), a yaw deviation ``N(0, yaw_std)``, a
    lateral offset ``N(0, lateral_std)`` and a gap ``U(min_gap, min_gap + (1 - c) * 60)`` m
    to the vehicle before it in its lane;
@@ -180,12 +181,15 @@ def max_yaw_deviation(length: float, width: float, lane_width: float) -> float:
 def _draft(traffic, lanes, lane_width, c, rng, size_scales):
     """One vehicle's random attributes (a fixed number of draws) and its fitted yaw / lateral offset, or None.
     ``size_scales``: the factor on the sampled dimensions of each lane (x 1.0 is exact: unscaled lanes' draws are
-    unchanged)."""
+    unchanged). ``traffic.size_jitter`` > 0 adds one draw after the others (a factor on all three dimensions); at 0
+    nothing is drawn, so the draws are those of a scene without it."""
     vtype = sample_type(traffic.mix, rng)
     dims = sample_dims(vtype, rng)
     lane = int(rng.integers(len(lanes)))
     dims = dims * size_scales[lane]
     yaw_z, lat_z, gap_u = rng.normal(), rng.normal(), rng.uniform()
+    if traffic.size_jitter > 0:
+        dims = dims * rng.uniform(1.0 - traffic.size_jitter, 1.0 + traffic.size_jitter)
     length, width = float(dims[0]), float(dims[1])
     limit = max_yaw_deviation(length, width, lane_width)
     if limit < 0:

@@ -249,3 +249,40 @@ def test_a_carriageways_size_scale_scales_its_vehicles_and_nothing_else(scenes):
             assert np.allclose(v.dims, factor * u.dims), (i, v.lane)
             compared[v.lane in far_lanes] += 1
     assert compared[True] > 5 and compared[False] > 5
+
+
+def test_size_jitter_scales_each_vehicle_by_one_factor_in_its_range(scenes):
+    """traffic.size_jitter 0.2: one vehicle's (l, w, h) are one factor in [0.8, 1.2] x those of the same draws without
+    it (the first draft of each frame: the type, prior and lane draws come before the jitter's), and the factors
+    fill the range; size_jitter 0 draws nothing (the vehicles of a scene without it, field by field)."""
+    from simgen.traffic import _draft
+
+    scene, camera = scenes["A"]
+    jittered = _with_traffic(scene, size_jitter=0.2)
+    lanes, scales = scene.road.lane_centers(), scene.road.lane_size_scales()
+    factors = []
+    for i in range(200):
+        plain = _draft(scene.traffic, lanes, scene.road.lane_width, 0.3, frame_rng(7, i), scales)
+        moved = _draft(jittered.traffic, lanes, scene.road.lane_width, 0.3, frame_rng(7, i), scales)
+        if plain is None or moved is None:
+            continue
+        assert (moved["type"], moved["lane"]) == (plain["type"], plain["lane"])
+        ratio = moved["dims"] / plain["dims"]
+        assert np.allclose(ratio, ratio[0], rtol=1e-12), ratio
+        factors.append(ratio[0])
+    factors = np.array(factors)
+    assert len(factors) > 150 and factors.min() >= 0.8 and factors.max() <= 1.2
+    assert factors.min() < 0.83 and factors.max() > 1.17 and abs(factors.mean() - 1.0) < 0.03
+    zero = _with_traffic(scene, size_jitter=0.0)
+    for i in range(FRAMES):
+        assert sample_traffic(zero, camera, frame_rng(3, i)) == sample_traffic(scene, camera, frame_rng(3, i))
+
+
+def test_size_jitter_outside_its_range_is_refused(tmp_path):
+    """A scene file with traffic.size_jitter 0.5 (a factor of 0 would be possible) is refused, naming the field."""
+    text = (SCENES_DIR / "A.yaml").read_text()
+    bad = tmp_path / "A.yaml"
+    assert "traffic: {" in text
+    bad.write_text(text.replace("traffic: {", "traffic: {size_jitter: 0.5, ", 1))
+    with pytest.raises(ValueError, match="size_jitter"):
+        load_scene(bad)
