@@ -252,21 +252,18 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
     return out
 
 
-def labelled_by_direction(predictions: Path, gt_root: Path, along: float = 120.0, iou: float = 0.5,
-                          threshold: float = PREDICT_THRESHOLD) -> dict:
-    """Recall at 2D IoU >= ``iou`` (rectangles around the projected 3D boxes, detections at the demo's threshold) of
-    the labelled vehicles of ``gt_root`` within ``along`` m, per direction of travel of the carriageway nearest to
-    each vehicle: the synthetic counterpart of :func:`real_2d_report`'s split."""
+def best_overlaps(gt_root: Path, predictions: Path, threshold: float, along: float = 120.0):
+    """For every labelled vehicle of ``gt_root`` (an SVLD-3D root) within ``along`` m: ``(label, detection, iou)``,
+    the detection of ``predictions`` (same frame names, score >= ``threshold``) whose rectangle overlaps the label's
+    most (rectangles around the projected 3D boxes, each frame's own camera) and that 2D IoU (None and 0.0 when the
+    frame has no detection)."""
     from centerloc3d.geometry import box_2d
     from centerloc3d.io.svld3d import annotation_cameras, read_annotation
     from centerloc3d.metrics.iou import iou2d
-    from centerloc3d.scene import load_scene
 
     def xywh(camera, objs):  # rectangles around the projected 3D boxes
         return box_2d(np.stack([camera.project(o.vertex3d) for o in objs])).reshape(-1, 4)
 
-    road = load_scene(SCENE).road
-    out = {d: {"vehicles": 0, "found": 0} for d in ("toward", "away", "parked")}
     camera_of = annotation_cameras(gt_root)
     for xml in sorted((gt_root / "Annotations").glob("*.xml")):
         truth = read_annotation(xml)
@@ -274,11 +271,28 @@ def labelled_by_direction(predictions: Path, gt_root: Path, along: float = 120.0
         gt = [o for o in truth.objects if o.vertex3d.mean(0)[1] <= along]
         dets = [o for o in read_annotation(predictions / "Annotations" / xml.name).objects
                 if float(o.extra.get("score", 0)) >= threshold]
-        best = iou2d(xywh(camera, gt), xywh(camera, dets)).max(1) if gt and dets else np.zeros(len(gt))
-        for o, b in zip(gt, best):
-            direction = road.direction_at(o.vertex3d.mean(0)[0])
-            out[direction]["vehicles"] += 1
-            out[direction]["found"] += int(b >= iou)
+        if not dets:
+            yield from ((o, None, 0.0) for o in gt)
+            continue
+        overlap = iou2d(xywh(camera, gt), xywh(camera, dets)) if gt else np.zeros((0, len(dets)))
+        for o, row in zip(gt, overlap):
+            j = int(row.argmax())
+            yield o, dets[j], float(row[j])
+
+
+def labelled_by_direction(predictions: Path, gt_root: Path, along: float = 120.0, iou: float = 0.5,
+                          threshold: float = PREDICT_THRESHOLD) -> dict:
+    """Recall at 2D IoU >= ``iou`` (rectangles around the projected 3D boxes, detections at the demo's threshold) of
+    the labelled vehicles of ``gt_root`` within ``along`` m, per direction of travel of the carriageway nearest to
+    each vehicle: the synthetic counterpart of :func:`real_2d_report`'s split."""
+    from centerloc3d.scene import load_scene
+
+    road = load_scene(SCENE).road
+    out = {d: {"vehicles": 0, "found": 0} for d in ("toward", "away", "parked")}
+    for o, _, best in best_overlaps(gt_root, predictions, threshold, along):
+        direction = road.direction_at(o.vertex3d.mean(0)[0])
+        out[direction]["vehicles"] += 1
+        out[direction]["found"] += int(best >= iou)
     return out
 
 

@@ -23,33 +23,21 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from demo import sh  # noqa: E402  (scripts/ is not a package)
+from demo_real import best_overlaps  # noqa: E402
 
 
 def along_errors(gt_root: Path, pred_root: Path, threshold: float, along: float = 120.0, types=("Car",)) -> list[tuple]:
     """``[(x_label, y_label, along error, length ratio)]`` (m, m, m, -) of the labels of ``gt_root`` (an SVLD-3D root)
     within ``along`` m whose projected box overlaps that of a detection of ``pred_root`` (same frame names, score >=
-    ``threshold``) at 2D IoU >= 0.5; the detection is the best-overlapping one; error = detection y - label y."""
-    from centerloc3d.geometry import box_2d, boxes_from_vertices
-    from centerloc3d.io.svld3d import annotation_cameras, read_annotation
-    from centerloc3d.metrics.iou import iou2d
+    ``threshold``) at 2D IoU >= 0.5; the detection is the best-overlapping one (:func:`demo_real.best_overlaps`);
+    error = detection y - label y."""
+    from centerloc3d.geometry import boxes_from_vertices
 
-    camera_of = annotation_cameras(gt_root)
     rows = []
-    for xml in sorted((gt_root / "Annotations").glob("*.xml")):
-        truth = read_annotation(xml)
-        camera = camera_of(truth)
-        gt = [o for o in truth.objects if o.type in types and o.vertex3d.mean(0)[1] <= along]
-        dets = [o for o in read_annotation(pred_root / "Annotations" / xml.name).objects
-                if float(o.extra.get("score", 1.0)) >= threshold]
-        if not gt or not dets:
-            continue
-        rect = lambda objs: box_2d(np.stack([camera.project(o.vertex3d) for o in objs])).reshape(-1, 4)  # noqa: E731
-        overlap = iou2d(rect(gt), rect(dets))
-        g = boxes_from_vertices(np.stack([o.vertex3d for o in gt]))
-        d = boxes_from_vertices(np.stack([o.vertex3d for o in dets]))
-        for k, j in enumerate(overlap.argmax(1)):
-            if overlap[k, j] >= 0.5:
-                rows.append((float(g[k, 0]), float(g[k, 1]), float(d[j, 1] - g[k, 1]), float(d[j, 3] / g[k, 3])))
+    for label, det, overlap in best_overlaps(gt_root, pred_root, threshold, along):
+        if label.type in types and overlap >= 0.5:
+            g, d = boxes_from_vertices(np.stack([label.vertex3d, det.vertex3d]))
+            rows.append((float(g[0]), float(g[1]), float(d[1] - g[1]), float(d[3] / g[3])))
     return rows
 
 
