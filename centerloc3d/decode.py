@@ -6,6 +6,13 @@ sub-cell offset of the 2D centroid, the 8 projected vertices and the
 dimensions. The 3D centroid is the back-projection of the 2D centroid onto the
 horizontal plane at half the predicted height (paper eq. 6), with the input
 image's matrix (equivalently the original matrix and the original pixels).
+
+``placement='base'`` (a model with the optional ``base`` head; not the
+paper's): the box stands where the image point centroid + base
+back-projects onto the road (z = 0), its centre h / 2 above. Back-projected
+at z = h / 2, a height error dh moves a box along the road by about
+(dh / 2) y / (H - h / 2) (H the camera height, y the distance: 3-6 dh at
+60-120 m for a 10 m mast); on the road plane it does not move it.
 """
 from __future__ import annotations
 
@@ -16,11 +23,12 @@ import torch
 import torch.nn.functional as F
 
 from .constants import CLASS_NAMES, OUTPUT_STRIDE
-from .geometry import backproject_points, box_2d, box_vertices, perspective_from_center, projected_center
+from .geometry import backproject_points, box_2d, box_vertices, perspective_from_center, project_points, projected_center
 from .io.svld3d import Annotation, ObjectLabel
 from .losses.regression import gather_feature
 
 STRIDE = OUTPUT_STRIDE  # the name this module has always exported
+PLACEMENTS = ("centroid", "base")
 
 
 @dataclass
@@ -74,14 +82,16 @@ def _apply_homography(A: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
 @torch.no_grad()
 def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 0.1,
            class_names=CLASS_NAMES, stride: int = STRIDE, min_dim: float = 1e-2,
-           drop_above_horizon: bool = True, one_class_per_peak: bool = False) -> list[Detections]:
+           drop_above_horizon: bool = True, one_class_per_peak: bool = False,
+           placement: str = "centroid") -> list[Detections]:
     """Decode a batch of head outputs into per-image detections in original-image pixels.
 
     Args:
         outputs: ``{heatmap (B, C, h, w) probabilities, offset (B, 2, h, w) cells,
             vertex (B, 16, h, w) normalised by the input size (W_in, H_in) = stride * (w, h),
             size (B, 3, h, w) metres}``; optionally ``pooled (B, C, h, w)``, the 3x3 max-pool of the heatmap
-            computed by the runtime (an ONNX export's extra output), used instead of pooling here.
+            computed by the runtime (an ONNX export's extra output), used instead of pooling here, and
+            ``base (B, 2, h, w)`` cells (the optional head: bottom face's centre minus centroid).
         P_input: ``(B, 3, 4)`` (or ``(3, 4)``) projection matrix of the INPUT image.
         A_to_input: ``(B, 3, 3)`` (or ``(3, 3)``) homogeneous map from original pixels
             to input pixels (letterbox: scale and shift).
@@ -97,10 +107,17 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
             keep that class alone (a vehicle between two classes, e.g. a truck that
             also scores as a bus, gives one detection instead of one per class);
             False: CenterNet's peaks per class channel.
+        placement: ``'centroid'`` (the paper's: the 2D centroid back-projected at z = h / 2) or ``'base'``
+            (the image point centroid + ``base`` back-projected at z = 0, the centre h / 2 above it; needs the
+            ``base`` output). Either way ``centroid2d`` is the projection of the returned centre.
 
     Returns:
         One :class:`Detections` per image, sorted by descending score.
     """
+    if placement not in PLACEMENTS:
+        raise ValueError(f"decode: placement must be one of {', '.join(PLACEMENTS)}, got {placement!r}")
+    if placement == "base" and "base" not in outputs:
+        raise ValueError("decode: placement 'base' needs a model with the base head (model.base_head: true)")
     heat = outputs["heatmap"]
     b, c, h, w = heat.shape
     if len(class_names) != c:
@@ -140,7 +157,13 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
 
     centroid_in = (torch.stack([xs, ys], -1) + offset) * stride                   # (B, k, 2) input px
     vertex_in = vertex.reshape(b, k, 8, 2) * input_size                          # (B, k, 8, 2) input px
-    center3d, depth = backproject_points(P, centroid_in, dims[..., 2] / 2.0, return_depth=True)
+    if placement == "base":
+        base_in = centroid_in + gather_feature(outputs["base"], cell).to(torch.float64) * stride
+        foot, depth = backproject_points(P, base_in, torch.zeros_like(dims[..., 2]), return_depth=True)
+        center3d = torch.cat([foot[..., :2], dims[..., 2:] / 2.0], -1)
+        centroid_in = project_points(P, center3d)
+    else:
+        center3d, depth = backproject_points(P, centroid_in, dims[..., 2] / 2.0, return_depth=True)
 
     A_inv = torch.linalg.inv(A)
     centroid = _apply_homography(A_inv, centroid_in)

@@ -185,7 +185,8 @@ def pipeline_parts(pred, image, P, warmup: int, repeat: int) -> tuple[dict, dict
         out = pred.runner(x)
         Ps, As = torch.from_numpy(s.P[None]), torch.from_numpy(s.A[None])
         post = time_ms(lambda: decode(out, Ps, As, K=pred.K, score_threshold=pred.score_threshold,
-                                      one_class_per_peak=pred.one_class_per_peak), warmup, repeat)
+                                      one_class_per_peak=pred.one_class_per_peak, placement=pred.placement),
+                      warmup, repeat)
     return time_ms(preprocess, warmup, repeat), post
 
 

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 
 def add_parser(sub) -> None:
+    from .predict import add_placement_argument
+
     p = sub.add_parser("eval", help="evaluate a checkpoint: AP3D, AP2D, P_loc/E_loc, P_dim/E_dim, FPS, plots")
     p.add_argument("--checkpoint", required=True)
     p.add_argument("--data", required=True, help="SVLD-3D dataset root")
@@ -18,6 +20,7 @@ def add_parser(sub) -> None:
     p.add_argument("--score-threshold", type=float, default=None)
     p.add_argument("--one-class-per-peak", choices=("true", "false"), default=None,
                    help="decode one class per peak (true) or peaks per class (false); default: the checkpoint's eval section")
+    add_placement_argument(p)
     p.add_argument("--runtime", choices=("torch", "onnxruntime"), default="torch",
                    help="network runtime (default torch; onnxruntime: CPU, the same preprocessing, decoding and metrics)")
     p.add_argument("--onnx", default=None, metavar="MODEL.onnx",
@@ -39,7 +42,7 @@ def run(args) -> int:
                                  one_to_one=not args.official_matching, K=args.K, score_threshold=args.score_threshold,
                                  flat_list=args.flat_list, progress=not args.quiet,
                                  one_class_per_peak=None if args.one_class_per_peak is None else args.one_class_per_peak == "true",
-                                 runtime=args.runtime, onnx=args.onnx)
+                                 runtime=args.runtime, onnx=args.onnx, placement=args.placement)
     print(headline(result))
     print(f"report: {out / 'report.md'}")
     if result["settings"]["skipped_files"]:

@@ -13,6 +13,7 @@ def add_parser(sub) -> None:
                                                                        "(default: the checkpoint's eval.predict_threshold, its "
                                                                        "operating point, else its eval.score_threshold)")
     p.add_argument("--K", type=int, default=None, help="at most K detections per frame (default: the checkpoint's)")
+    add_placement_argument(p)
     p.add_argument("--stride", type=int, default=1, help="every N-th frame (or image of a folder)")
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
     p.add_argument("--batch", type=int, default=1, help="frames per network call")
@@ -32,6 +33,13 @@ def add_parser(sub) -> None:
                         "outputs drawn and written in two helper threads while the network runs; the same files)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def add_placement_argument(p) -> None:
+    """``--placement centroid|base`` (default None: the checkpoint's ``eval.placement``), for predict and eval."""
+    p.add_argument("--placement", choices=("centroid", "base"), default=None,
+                   help="where a box stands: centroid (the paper's, at half its height) or base (the base head's "
+                        "bottom-face point on the road; a model trained with model.base_head); default: the checkpoint's")
 
 
 def add_camera_arguments(p) -> None:
@@ -63,6 +71,6 @@ def run(args) -> int:
                      stride=args.stride, max_frames=args.max_frames, video_out=not args.no_video,
                      progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device,
                      brno_json=args.brno_json, runtime=args.runtime, onnx=args.onnx,
-                     overlap=not args.sequential)
+                     overlap=not args.sequential, placement=args.placement)
     print(result.summary())
     return 130 if result.interrupted else 0

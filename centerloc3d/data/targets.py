@@ -8,7 +8,10 @@ Per image, for up to ``max_objects`` vehicles:
 - ``offset (K, 2)``: centroid / stride minus its cell (in cells, [0, 1));
 - ``vertex (K, 16)``: the 8 vertices in input pixels divided by the input size (``(W, H)``);
 - ``size (K, 3)``: l, w, h in metres; ``cls (K,)``;
-- ``base_point (K, 2)`` input pixels (vertex 1) and ``perspective (K,)`` signs, for the reprojection loss.
+- ``base_point (K, 2)`` input pixels (vertex 1) and ``perspective (K,)`` signs, for the reprojection loss;
+- ``base (K, 2)``: the projection of the bottom face's centre minus the centroid, in cells (the optional
+  ``base`` head's target): the crossing of the projected bottom face's diagonals, exact under perspective
+  (a projective map keeps the crossing of a rectangle's diagonals, its centre).
 
 Gaussian radius. CenterNet's ``gaussian_radius`` is meant to give the
 largest centre displacement ``r`` for which a box of the object's size still
@@ -63,6 +66,19 @@ def draw_gaussian(heatmap: np.ndarray, center: tuple[int, int], radius: int) -> 
     np.maximum(region, patch, out=region)
 
 
+def bottom_center_2d(vertex2d: np.ndarray) -> np.ndarray:
+    """``(N, 2)``: the image of the bottom face's centre of boxes with projected vertices ``vertex2d (N, 8, 2)``
+    (official order: bottom 0-3 around the face), the crossing of the diagonals 0-2 and 1-3 (pixels). A face seen
+    edge-on (a camera at the road's height: its diagonals on one line) gives the mean of its corners, on that line."""
+    v = np.asarray(vertex2d, dtype=np.float64).reshape(-1, 8, 2)
+    a, c, b, d = v[:, 0], v[:, 2], v[:, 1], v[:, 3]
+    r, s = c - a, d - b
+    denom = r[:, 0] * s[:, 1] - r[:, 1] * s[:, 0]
+    flat = np.abs(denom) <= 1e-9 * np.linalg.norm(r, axis=1) * np.linalg.norm(s, axis=1)
+    t = ((b - a)[:, 0] * s[:, 1] - (b - a)[:, 1] * s[:, 0]) / np.where(flat, 1.0, denom)
+    return np.where(flat[:, None], v[:, :4].mean(1), a + t[:, None] * r)
+
+
 def encode_targets(sample: Sample, num_classes: int = 3, max_objects: int = 128, min_overlap: float = 0.7) -> dict:
     """Targets of a sample already at the network's input size (see the module doc).
 
@@ -83,10 +99,12 @@ def encode_targets(sample: Sample, num_classes: int = 3, max_objects: int = 128,
         "size": np.zeros((max_objects, 3), dtype=np.float32),
         "base_point": np.zeros((max_objects, 2), dtype=np.float32),
         "perspective": np.ones(max_objects, dtype=np.float32),
+        "base": np.zeros((max_objects, 2), dtype=np.float32),
     }
     c = sample.centroid2d / STRIDE
     cells = np.floor(c).astype(np.int64)
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < w) & (cells[:, 1] >= 0) & (cells[:, 1] < h) & (sample.cls < num_classes)
+    base = (bottom_center_2d(sample.vertex2d) - sample.centroid2d) / STRIDE
     k = 0
     for i in np.flatnonzero(inside):
         if k >= max_objects:
@@ -103,5 +121,6 @@ def encode_targets(sample: Sample, num_classes: int = 3, max_objects: int = 128,
         t["size"][k] = sample.dims[i]
         t["base_point"][k] = sample.vertex2d[i, 1]
         t["perspective"][k] = sample.perspective[i]
+        t["base"][k] = base[i]
         k += 1
     return t

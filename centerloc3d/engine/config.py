@@ -124,6 +124,10 @@ class EvalSection:
         "the model's operating point: the least score 'centerloc3d predict' keeps by default (None: score_threshold)")))
     one_class_per_peak: bool = field(default=False, metadata=spec(doc=(
         "decode peaks on each cell's best class and keep that class alone (False: peaks per class, CenterNet's)")))
+    placement: str = field(default="centroid", metadata=spec(choices=("centroid", "base"), doc=(
+        "where a box stands: centroid (the paper's: the 2D centroid back-projected at half the predicted height) "
+        "or base (the base head's point, the bottom face's centre, back-projected onto the road; needs "
+        "model.base_head: true)")))
     region: tuple[float, ...] | None = field(default=None, metadata=spec(gt=0, length=2, doc="(D_ry, D_rx) m; default: the scenes'"))
 
 
@@ -165,6 +169,8 @@ def load_train_config(path, overrides: dict | None = None) -> TrainConfig:
     unknown = sorted(set(cfg.model) - set(CenterLoc3D.CONFIG_KEYS))
     if unknown:
         raise ConfigError(path, f"model.{unknown[0]}", f"unknown key (known keys: {', '.join(CenterLoc3D.CONFIG_KEYS)})")
+    if cfg.eval.placement == "base" and cfg.model.get("base_head") is not True:
+        raise ConfigError(path, "eval.placement", "'base' needs the base head: set model.base_head: true")
     pretrained = cfg.model.get("pretrained")
     if pretrained is not None and not Path(pretrained).exists():
         raise ConfigError(path, "model.pretrained", f"file {pretrained} not found")

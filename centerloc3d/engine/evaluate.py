@@ -87,10 +87,11 @@ def detections_of(det) -> dict:
 def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=None, region=None, one_to_one: bool = True,
                         K: int | None = None, score_threshold: float | None = None, flat_list=None,
                         progress: bool = True, one_class_per_peak: bool | None = None, runtime: str = "torch",
-                        onnx=None) -> dict:
+                        onnx=None, placement: str | None = None) -> dict:
     """Run a checkpoint over a split and write ``metrics.json``, ``report.md`` and plots into ``out_dir``.
 
-    ``K``, ``score_threshold``, ``one_class_per_peak``: decoding settings replacing the checkpoint's (None: its own).
+    ``K``, ``score_threshold``, ``one_class_per_peak``, ``placement``: decoding settings replacing the checkpoint's
+    (None: its own).
     ``runtime``, ``onnx``: the network runner, as for :meth:`Predictor.from_checkpoint` (``'onnxruntime'`` with ``onnx``
     an exported model of this checkpoint, float32 or INT8, or None to export it on the fly); the preprocessing,
     decoding and metrics are the same for every runtime.
@@ -98,7 +99,7 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
     if onnx is not None and runtime != "onnxruntime":
         raise ValueError(f"--onnx {onnx} needs --runtime onnxruntime")
     predictor = Predictor.from_checkpoint(checkpoint, runtime=runtime, onnx=onnx, K=K, score_threshold=score_threshold,
-                                          one_class_per_peak=one_class_per_peak)
+                                          one_class_per_peak=one_class_per_peak, placement=placement)
     dataset = SVLD3DDataset([Source(str(root), split=split, flat_list=flat_list)], input_size=predictor.input_size,
                             resize=predictor.resize, crop=predictor.crop, augment=None)
     regions = scene_regions(root, sorted({e.calib.stem for e in dataset.entries}), region)  # refused before the run
@@ -122,7 +123,7 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
     result["settings"].update({"checkpoint": str(checkpoint), "root": str(root), "split": split, "fps": fps,
                                "runtime": runtime, "onnx": None if onnx is None else str(onnx),
                                "K": predictor.K, "score_threshold": predictor.score_threshold,
-                               "one_class_per_peak": predictor.one_class_per_peak,
+                               "one_class_per_peak": predictor.one_class_per_peak, "placement": predictor.placement,
                                "regions": {k: list(v) for k, v in regions.items()},
                                "skipped_files": list(dataset.skipped), "n_skipped_files": len(dataset.skipped)})
     if out_dir is not None:

@@ -51,7 +51,7 @@ class Predictor:
         input_size: ``(W, H)`` of the network input.
         resize: ``'letterbox'`` or ``'resize'`` (as in training).
         crop: ``(left, top, right, bottom)`` fractions of each image kept before the resize (as in training), or None.
-        K, score_threshold, one_class_per_peak: decoding settings (see :func:`~centerloc3d.decode.decode`).
+        K, score_threshold, one_class_per_peak, placement: decoding settings (see :func:`~centerloc3d.decode.decode`).
         channels_last: run in channels-last memory format (faster on CPU).
         runner: the network runner, ``images (B, 3, H, W) -> dict of head maps``
             (:class:`~centerloc3d.engine.onnx_export.TorchRunner` of ``model`` when None, or an
@@ -66,6 +66,7 @@ class Predictor:
     K: int = 100
     score_threshold: float = 0.1
     one_class_per_peak: bool = False
+    placement: str = "centroid"
     channels_last: bool = True
     runner: object = None
 
@@ -95,7 +96,8 @@ class Predictor:
                   K=ev.get("K", 100), score_threshold=(ev["predict_threshold"] if operating_point
                                                        and ev.get("predict_threshold") is not None
                                                        else ev.get("score_threshold", 0.1)),
-                  one_class_per_peak=bool(ev.get("one_class_per_peak", False)))
+                  one_class_per_peak=bool(ev.get("one_class_per_peak", False)),
+                  placement=ev.get("placement", "centroid"))
         kw.update({k: v for k, v in overrides.items() if v is not None})
         if runtime == "onnxruntime":
             from ..io.files import file_digest
@@ -136,7 +138,7 @@ class Predictor:
         out = self.runner(x)
         dets = decode(out, torch.from_numpy(np.stack([s.P for s in samples])),
                       torch.from_numpy(np.stack([s.A for s in samples])), K=self.K, score_threshold=self.score_threshold,
-                      one_class_per_peak=self.one_class_per_peak)
+                      one_class_per_peak=self.one_class_per_peak, placement=self.placement)
         self.last_seconds = time.perf_counter() - t0
         return dets
 

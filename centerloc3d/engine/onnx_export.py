@@ -26,6 +26,7 @@ from ..io.files import atomic_path, file_digest
 
 RUNTIMES = ("torch", "onnxruntime")
 OUTPUT_NAMES = ("heatmap", "offset", "vertex", "size", "pooled")
+OPTIONAL_OUTPUTS = ("base",)  # heads a model may have beside the paper's (model.base_head), after OUTPUT_NAMES
 INPUT_NAME = "images"
 OPSET = 17
 INPUT_DIVISOR = 32
@@ -48,17 +49,25 @@ def check_input_size(input_size) -> tuple[int, int]:
     return w, h
 
 
+def output_names(model: nn.Module) -> tuple[str, ...]:
+    """The graph outputs of an export of ``model``: :data:`OUTPUT_NAMES`, then those of :data:`OPTIONAL_OUTPUTS` it has."""
+    return OUTPUT_NAMES + tuple(name for name in OPTIONAL_OUTPUTS if getattr(model.heads, name, None) is not None)
+
+
 class _ExportGraph(nn.Module):
-    """The network's heads as a tuple, plus the 3x3 max-pool of the heatmap (the peak test is ``pooled == heatmap``)."""
+    """The network's heads as a tuple, plus the 3x3 max-pool of the heatmap (the peak test is ``pooled == heatmap``),
+    then its optional heads (:func:`output_names`)."""
 
     def __init__(self, model: nn.Module):
         super().__init__()
         self.model = model
+        self.optional = output_names(model)[len(OUTPUT_NAMES):]
 
     def forward(self, images: torch.Tensor):
         out = self.model(images)
         heat = out["heatmap"]
-        return heat, out["offset"], out["vertex"], out["size"], F.max_pool2d(heat, kernel_size=3, stride=1, padding=1)
+        return (heat, out["offset"], out["vertex"], out["size"], F.max_pool2d(heat, kernel_size=3, stride=1, padding=1),
+                *(out[name] for name in self.optional))
 
 
 def export_model(model: nn.Module, out, input_size, dynamic_batch: bool = False, metadata: dict | None = None) -> Path:
@@ -67,13 +76,14 @@ def export_model(model: nn.Module, out, input_size, dynamic_batch: bool = False,
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     graph = _ExportGraph(model).eval()
+    names = output_names(model)
     x = torch.zeros(1, 3, h, w)
-    dynamic_axes = {name: {0: "batch"} for name in (INPUT_NAME, *OUTPUT_NAMES)} if dynamic_batch else None
+    dynamic_axes = {name: {0: "batch"} for name in (INPUT_NAME, *names)} if dynamic_batch else None
     with atomic_path(out) as tmp, torch.no_grad(), warnings.catch_warnings():
         # the legacy exporter's deprecation notice and the tracer's notes on the network's constant shape checks
         warnings.simplefilter("ignore", DeprecationWarning)
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
-        torch.onnx.export(graph, (x,), str(tmp), dynamo=False, input_names=[INPUT_NAME], output_names=list(OUTPUT_NAMES),
+        torch.onnx.export(graph, (x,), str(tmp), dynamo=False, input_names=[INPUT_NAME], output_names=list(names),
                           dynamic_axes=dynamic_axes, opset_version=OPSET, do_constant_folding=True)
         write_metadata(tmp, {"centerloc3d.input_size": f"{w} {h}", "centerloc3d.dynamic_batch": str(bool(dynamic_batch)).lower(),
                              **{f"centerloc3d.{k}": str(v) for k, v in (metadata or {}).items()}})
@@ -166,15 +176,17 @@ class OnnxRuntimeRunner:
         self.path = path
         self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
         inputs, outputs = self.session.get_inputs(), [o.name for o in self.session.get_outputs()]
-        if len(inputs) != 1 or inputs[0].name != INPUT_NAME or tuple(outputs) != OUTPUT_NAMES:
+        if (len(inputs) != 1 or inputs[0].name != INPUT_NAME or tuple(outputs[:len(OUTPUT_NAMES)]) != OUTPUT_NAMES
+                or any(name not in OPTIONAL_OUTPUTS for name in outputs[len(OUTPUT_NAMES):])):
             raise ValueError(f"--onnx {path}: not a 'centerloc3d export' model (inputs {[i.name for i in inputs]}, outputs {outputs})")
         shape = inputs[0].shape
         self.batch = shape[0] if isinstance(shape[0], int) else None  # None: dynamic
         self.input_size = (int(shape[3]), int(shape[2]))
+        self.output_names = tuple(outputs)
 
     def __call__(self, x: torch.Tensor) -> dict:
         if self.batch is not None and x.shape[0] != self.batch:
             raise ValueError(f"--onnx {self.path}: exported for batch {self.batch}, got {x.shape[0]} frames "
                              f"(export with --dynamic-batch, or predict with --batch {self.batch})")
         arrays = self.session.run(None, {INPUT_NAME: np.ascontiguousarray(x.detach().cpu().numpy(), dtype=np.float32)})
-        return {name: torch.from_numpy(a) for name, a in zip(OUTPUT_NAMES, arrays)}
+        return {name: torch.from_numpy(a) for name, a in zip(self.output_names, arrays)}

@@ -516,7 +516,8 @@ class _Deliver:
         self.bar.set_postfix(det=self.tally.detections, refresh=False)
 
 
-def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str = "torch", onnx=None, batch: int = 1):
+def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str = "torch", onnx=None, batch: int = 1,
+                    placement: str | None = None):
     """The :class:`~centerloc3d.engine.inference.Predictor` of ``checkpoint`` (device default: CUDA when present, else CPU;
     ``runtime='onnxruntime'``: the CPU, the ``onnx`` file or the checkpoint exported into a cache file, dynamic batch when ``batch > 1``)."""
     import torch
@@ -525,10 +526,10 @@ def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str =
 
     if runtime == "onnxruntime":
         return Predictor.from_checkpoint(checkpoint, device=device, runtime=runtime, onnx=onnx, dynamic_batch=batch > 1,
-                                         K=K, score_threshold=score_threshold, operating_point=True)
+                                         K=K, score_threshold=score_threshold, operating_point=True, placement=placement)
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
     return Predictor.from_checkpoint(checkpoint, device=dev, runtime=runtime, K=K, score_threshold=score_threshold,
-                                     operating_point=True)
+                                     operating_point=True, placement=placement)
 
 
 # --------------------------------------------------------------------------- the job
@@ -542,7 +543,8 @@ def _check_positive(name: str, value, allow_none: bool = False) -> None:
 def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int = 1, stride: int = 1,
             max_frames: int | None = None, video_out: bool = True, progress: bool = True,
             score_threshold: float | None = None, K: int | None = None, device=None, brno_json=None,
-            runtime: str = "torch", onnx=None, ground=None, select=None, overlap: bool = True) -> PredictResult:
+            runtime: str = "torch", onnx=None, ground=None, select=None, overlap: bool = True,
+            placement: str | None = None) -> PredictResult:
     """Run a checkpoint over an image, a folder of images or a video and write the results under ``out_dir``.
 
     Args:
@@ -558,8 +560,9 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
         max_frames: at most this many frames.
         video_out: for a video input, write ``annotated.mp4``; False writes ``vis/{frame}.jpg`` instead.
         progress: a tqdm bar (folders and videos).
-        score_threshold, K: decoding settings (default: the checkpoint's ``eval`` section; the threshold: its
-            ``predict_threshold``, the model's operating point, where it has one, else its ``score_threshold``).
+        score_threshold, K, placement: decoding settings (default: the checkpoint's ``eval`` section; the threshold:
+            its ``predict_threshold``, the model's operating point, where it has one, else its ``score_threshold``;
+            ``placement``: see :func:`~centerloc3d.decode.decode`).
         device: torch device (default: CUDA when present, else CPU).
         brno_json: for a video, also write this BrnoCompSpeed system output file
             (:class:`BrnoSystemWriter`: the camera, every detection as its own one-frame car; untracked).
@@ -622,7 +625,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
     frames = itertools.chain([first], frames)
     # onnxruntime's threads sleep between frames (the Predictor's default spin=False): spinning, they take the cores
     # the preprocessing, the decoding and the reader and writer threads need
-    predictor = _load_predictor(checkpoint, device, K, score_threshold, runtime, onnx, int(batch))  # a bad checkpoint fails here, before anything is written
+    predictor = _load_predictor(checkpoint, device, K, score_threshold, runtime, onnx, int(batch), placement)  # a bad checkpoint fails here, before anything is written
     tally = _Tally()
     written_calibs: set[str] = set()
     interrupted = False

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.files import atomic_path
-from .onnx_export import INPUT_NAME, OUTPUT_NAMES, write_metadata
+from .onnx_export import INPUT_NAME, write_metadata
 
 DEFAULT_CALIB_FRAMES = 64
 
@@ -95,7 +95,7 @@ def float_output_nodes(model, keep_head_convs_float: bool = True) -> list[str]:
     sigmoid and clamp, the peak max-pool)."""
     producer = {out: node for node in model.graph.node for out in node.output}
     names: list[str] = []
-    for output in OUTPUT_NAMES:
+    for output in (o.name for o in model.graph.output):
         node = producer.get(output)
         while node is not None:
             if node.op_type == "Conv":

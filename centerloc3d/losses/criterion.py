@@ -14,6 +14,8 @@ from .reprojection import reprojection_loss
 
 LOSS_NAMES = ("heatmap", "offset", "vertex", "size", "reprojection", "ciou")
 PAPER_WEIGHTS = {"heatmap": 1.0, "offset": 1.0, "vertex": 0.1, "size": 0.1, "reprojection": 0.1, "ciou": 1.0}
+#: terms of optional heads (not the paper's), computed when the outputs hold the head: L1 like the offset's
+EXTRA_WEIGHTS = {"base": 1.0}
 STRIDE = OUTPUT_STRIDE  # the name this module has always exported
 
 
@@ -39,6 +41,9 @@ class CenterLoc3DLoss(nn.Module):
     ``{heatmap, ind (B,K), mask (B,K), offset (B,K,2), vertex (B,K,16), size (B,K,3),
     base_point (B,K,2) input px, perspective (B,K), P (B,3,4) of the input image, input_size}``.
 
+    With the optional ``base`` head (``outputs["base"] (B,2,h,w)``, ``targets["base"] (B,K,2)`` cells) a seventh
+    term ``base``, L1 like the offset's, weight :data:`EXTRA_WEIGHTS` unless given.
+
     Normalisations: the L1 terms sum over the components and average over the
     valid objects (``l1_normalization='object'``, the official one; ``'element'``
     also divides by the number of components); reprojection is the per-object
@@ -62,10 +67,10 @@ class CenterLoc3DLoss(nn.Module):
                  l1_normalization: str = "object", focal_alpha: float = 2.0, focal_beta: float = 4.0,
                  class_weights=None):
         super().__init__()
-        unknown = sorted(set(weights or {}) - set(LOSS_NAMES))
+        unknown = sorted(set(weights or {}) - set(LOSS_NAMES) - set(EXTRA_WEIGHTS))
         if unknown:
-            raise ValueError(f"CenterLoc3DLoss: unknown loss weight '{unknown[0]}' (expected names: {', '.join(LOSS_NAMES)})")
-        self.weights = {**PAPER_WEIGHTS, **{k: float(v) for k, v in (weights or {}).items()}}
+            raise ValueError(f"CenterLoc3DLoss: unknown loss weight '{unknown[0]}' (expected names: {', '.join(LOSS_NAMES + tuple(EXTRA_WEIGHTS))})")
+        self.weights = {**PAPER_WEIGHTS, **EXTRA_WEIGHTS, **{k: float(v) for k, v in (weights or {}).items()}}
         if l1_normalization not in L1_NORMALIZATIONS:
             raise ValueError(f"CenterLoc3DLoss: l1_normalization must be one of {L1_NORMALIZATIONS}, got {l1_normalization!r}")
         self.official = bool(official)
@@ -130,7 +135,9 @@ class CenterLoc3DLoss(nn.Module):
             ciou = ciou_loss(vertices_to_rect(vert_pred), vertices_to_rect(vert_true))
             losses["ciou"] = ciou.sum() / count
 
-        total = sum(self.weights[name] * losses[name] for name in LOSS_NAMES)
-        log = {name: losses[name].detach() for name in LOSS_NAMES}
+        if "base" in outputs:
+            losses["base"] = masked_l1(gather_feature(outputs["base"], ind), targets["base"], mask, norm)
+        total = sum(self.weights[name] * term for name, term in losses.items())
+        log = {name: term.detach() for name, term in losses.items()}
         log["total"] = total.detach()
         return total, log

@@ -6,6 +6,8 @@ between the two, on the head's own features:
 
     heatmap: conv3x3 -> ReLU -> SE -> conv1x1 -> sigmoid, clamped to [1e-4, 1 - 1e-4]
     offset (2), vertex (16), size (3): conv3x3 -> ReLU -> conv1x1 (linear output)
+    base (2, optional, not the paper's): the same, the image vector from the centroid to the projection of the
+        bottom face's centre (x, y, 0), in output cells (:mod:`centerloc3d.decode`'s ``placement='base'``)
 
 (The official code applied the first conv, BN and ReLU each to the input rather
 than in sequence, so only the ReLU's output reached the SE block; and it
@@ -81,21 +83,26 @@ class HeatmapHead(nn.Module):
 
 class CenterLoc3DHeads(nn.Module):
     """``F (B, in_channels, h, w)`` -> ``{"heatmap": (B, C, h, w), "offset": (B, 2, h, w),
-    "vertex": (B, 16, h, w), "size": (B, 3, h, w)}``.
+    "vertex": (B, 16, h, w), "size": (B, 3, h, w)}`` (+ ``"base": (B, 2, h, w)`` with ``base_head``).
 
     heatmap: class probability of a vehicle's 3D-centroid projection; offset:
     sub-pixel offset of that point in output pixels; vertex: 8 box vertices as
     (x, y) in the output map (normalisation is the target builder's); size:
-    (l, w, h) in metres.
+    (l, w, h) in metres; base: the projection of the bottom face's centre minus
+    the centroid, in output pixels (a box placed by it on the road, z = 0, does
+    not move along the road with an error of the height head).
     """
 
-    def __init__(self, in_channels: int = 64, num_classes: int = 3, head_channels: int = 64):
+    def __init__(self, in_channels: int = 64, num_classes: int = 3, head_channels: int = 64, base_head: bool = False):
         super().__init__()
         self.heatmap = HeatmapHead(in_channels, num_classes, head_channels)
         self.offset = RegressionHead(in_channels, 2, head_channels)
         self.vertex = RegressionHead(in_channels, 16, head_channels)
         self.size = RegressionHead(in_channels, 3, head_channels)
+        self.base = RegressionHead(in_channels, 2, head_channels) if base_head else None
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        return {"heatmap": self.heatmap(x), "offset": self.offset(x),
-                "vertex": self.vertex(x), "size": self.size(x)}
+        out = {"heatmap": self.heatmap(x), "offset": self.offset(x), "vertex": self.vertex(x), "size": self.size(x)}
+        if self.base is not None:
+            out["base"] = self.base(x)
+        return out

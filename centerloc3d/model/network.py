@@ -6,6 +6,7 @@
       fusion    -> F (B, fused_channels, H/4, W/4) = sum_i w_i * U_i(P_i)
       heads     -> heatmap (B, C, H/4, W/4) in [1e-4, 1 - 1e-4]
                    offset (B, 2, H/4, W/4), vertex (B, 16, H/4, W/4), size (B, 3, H/4, W/4)
+                   [base (B, 2, H/4, W/4): with base_head]
 
 Input normalisation (letterbox, CenterNet mean/std) belongs to the data
 pipeline: the network takes the normalised tensor.
@@ -42,6 +43,8 @@ class CenterLoc3D(nn.Module):
         upsample: ``"deconv"`` (default: the paper's transposed-conv chains) or
             ``"bilinear"`` (3x3 conv then bilinear, 2.5 M fewer parameters); see
             :mod:`centerloc3d.model.fusion`.
+        base_head: add the ``base`` head (not the paper's): where the bottom face's centre projects, relative to
+            the centroid (:class:`~centerloc3d.model.heads.CenterLoc3DHeads`), for ``eval.placement: base``.
 
     Submodules ``backbone``, ``fpn``, ``fusion``, ``heads`` can be run on their own
     (``neck`` = ``fusion(fpn(*c))``) e.g. for timing.
@@ -50,7 +53,7 @@ class CenterLoc3D(nn.Module):
     def __init__(self, *, num_classes: int = 3, backbone: str = "resnet50",
                  fusion_weights=PAPER_FUSION_WEIGHTS, learnable_fusion: bool = False,
                  fpn_channels: int = 256, head_channels: int = 64, fused_channels: int = 64,
-                 upsample: str = "deconv"):
+                 upsample: str = "deconv", base_head: bool = False):
         super().__init__()
         for name, value in (("num_classes", num_classes), ("fpn_channels", fpn_channels),
                             ("head_channels", head_channels), ("fused_channels", fused_channels)):
@@ -61,11 +64,13 @@ class CenterLoc3D(nn.Module):
         self.backbone = build_backbone(backbone)
         self.fpn = RetinaFPN(self.backbone.out_channels, fpn_channels)
         self.fusion = ScaleFusion(fpn_channels, fused_channels, fusion_weights, learnable_fusion, upsample)
-        self.heads = CenterLoc3DHeads(fused_channels, num_classes, head_channels)
+        if not isinstance(base_head, bool):
+            raise ValueError(f"base_head must be true or false, got {base_head!r}")
+        self.heads = CenterLoc3DHeads(fused_channels, num_classes, head_channels, base_head)
 
     #: keys :meth:`from_config` accepts besides the constructor's (``pretrained``: path or None)
     CONFIG_KEYS = ("num_classes", "backbone", "fusion_weights", "learnable_fusion", "fpn_channels",
-                   "head_channels", "fused_channels", "upsample", "pretrained")
+                   "head_channels", "fused_channels", "upsample", "base_head", "pretrained")
 
     @classmethod
     def from_config(cls, cfg: dict | None) -> "CenterLoc3D":
@@ -96,7 +101,7 @@ class CenterLoc3D(nn.Module):
         return self.fusion(self.fpn(c3, c4, c5))
 
     def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
-        """``images (B, 3, H, W)`` -> dict of ``heatmap``, ``offset``, ``vertex``, ``size`` at ``(H/4, W/4)``."""
+        """``images (B, 3, H, W)`` -> dict of ``heatmap``, ``offset``, ``vertex``, ``size`` (+ ``base``) at ``(H/4, W/4)``."""
         if images.ndim != 4 or images.shape[1] != 3:
             raise ValueError(f"images must be (B, 3, H, W), got {tuple(images.shape)}")
         h, w = images.shape[-2:]

@@ -125,3 +125,40 @@ def test_encode_then_decode_recovers_every_object(tiny_dataset):
         np.testing.assert_allclose(det.center3d, original.center3d[order], atol=0.01)  # 1 cm
         np.testing.assert_allclose(det.dims, original.dims[order], atol=1e-5)
         np.testing.assert_array_equal(det.cls, original.cls[order])
+
+
+def test_encoded_base_targets_decode_back_to_the_labels(tiny_dataset):
+    """Targets of generated frames scattered into maps and decoded with placement 'base' give the label boxes."""
+    import cv2
+    import torch
+
+    from centerloc3d.decode import decode
+    from centerloc3d.io.svld3d import DatasetLayout, read_annotation, read_calibration
+
+    layout = DatasetLayout(tiny_dataset)
+    checked = 0
+    for iid in layout.annotation_ids()[:3]:
+        ann = read_annotation(layout.annotation(iid))
+        image = cv2.cvtColor(cv2.imread(str(layout.resolve_image(ann))), cv2.COLOR_BGR2RGB)
+        cam = read_calibration(layout.resolve_calibration(ann), ann.size[:2])
+        s = to_input_size(sample_from_labels(image, cam.P, ann.objects, iid), (512, 288), "letterbox")
+        t = encode_targets(s, max_objects=64)
+        n = int(t["mask"].sum())
+        h, w = t["heatmap"].shape[1:]
+        # the base target by itself: centroid + base, back-projected onto the road, is the box's foot
+        centroid = (np.stack([t["ind"][:n] % w, t["ind"][:n] // w], -1) + t["offset"][:n]) * STRIDE
+        foot = backproject_points(s.P, (centroid + t["base"][:n] * STRIDE)[:, None], 0.0)[:, 0]
+        order = [int(np.argmin(np.linalg.norm(s.center3d[:, :2] - f[:2], axis=1))) for f in foot]
+        np.testing.assert_allclose(foot[:, :2], s.center3d[order, :2], atol=0.02)
+        maps = {"heatmap": torch.from_numpy(t["heatmap"])[None]}
+        for key, ch in (("offset", 2), ("vertex", 16), ("size", 3), ("base", 2)):
+            m = torch.zeros(1, ch, h * w)
+            m[0, :, torch.from_numpy(t["ind"][:n])] = torch.from_numpy(t[key][:n]).T
+            maps[key] = m.reshape(1, ch, h, w)
+        det = decode(maps, torch.from_numpy(s.P)[None], torch.from_numpy(s.A)[None], K=100, score_threshold=0.99,
+                     placement="base")[0]
+        assert len(det) == n
+        match = [int(np.argmin(np.linalg.norm(s.center3d - c, axis=1))) for c in det.center3d]
+        np.testing.assert_allclose(det.center3d, s.center3d[match], atol=0.02)  # 2 cm (float32 targets)
+        checked += n
+    assert checked > 10

@@ -228,6 +228,40 @@ def test_a_crop_travels_from_the_config_to_the_checkpoint_predictor_and_evaluati
         load_train_config(path)
 
 
+def test_a_base_head_model_trains_and_decodes_both_ways(make_config, engine_data, tmp_path):
+    """``model.base_head`` + ``eval.placement: base`` train (the loss logs its ``base`` term), the checkpoint's
+    Predictor places by the base head, and ``centerloc3d eval --placement`` decodes the same weights both ways;
+    a model without the head refuses ``--placement base`` naming the base head."""
+    import yaml
+
+    from centerloc3d.engine.inference import Predictor
+
+    path = make_config(epochs=1)
+    data = yaml.safe_load(path.read_text())
+    data["model"]["base_head"] = True
+    data["eval"] = {**data.get("eval", {}), "placement": "base"}
+    path.write_text(yaml.safe_dump(data))
+    run = tmp_path / "run"
+    train(load_train_config(path), run, progress=False)
+    assert Predictor.from_checkpoint(run / "best.pt").placement == "base"
+    steps = [json.loads(line) for line in (run / "train_log.jsonl").read_text().splitlines()]
+    assert any("base" in r for r in steps)
+    root = engine_data
+    for placement in ("base", "centroid"):
+        done = subprocess.run([str(EXE), "eval", "--checkpoint", str(run / "best.pt"), "--data", str(root),
+                               "--split", "all", "--placement", placement, "--out", str(tmp_path / placement),
+                               "--quiet"], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        metrics = json.loads((tmp_path / placement / "metrics.json").read_text())
+        assert metrics["settings"]["placement"] == placement
+    plain = tmp_path / "plain"
+    train(load_train_config(make_config(epochs=1, name="plain.yaml")), plain, progress=False)
+    done = subprocess.run([str(EXE), "eval", "--checkpoint", str(plain / "best.pt"), "--data", str(root), "--split",
+                           "all", "--placement", "base", "--out", str(tmp_path / "refused"), "--quiet"],
+                          capture_output=True, text=True)
+    assert done.returncode != 0 and "base head" in done.stderr, done.stderr
+
+
 def test_resuming_with_another_network_is_refused_naming_the_checkpoint(make_config, tmp_path):
     train(load_train_config(make_config(epochs=1)), tmp_path / "run", progress=False)
     other = make_config(epochs=2, name="wide.yaml").read_text().replace("model: {", "model: {fpn_channels: 32, ", 1)
