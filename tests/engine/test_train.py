@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
 from centerloc3d.config_schema import ConfigError
 from centerloc3d.engine.checkpoint import load_checkpoint
@@ -120,7 +121,14 @@ def test_a_killed_run_resumes_with_the_uninterrupted_losses(make_config, tmp_pat
     a, b = step_losses(ref), step_losses(out)
     assert set(a) == set(b)
     after = [k for k in a if k[0] > done]
-    assert after and all(a[k] == b[k] for k in after), [(k, a[k], b[k]) for k in after if a[k] != b[k]][:3]
+    # the logged loss is a float32 sum whose last bit a CPU kernel's reduction order can move (seen once in ~15 runs:
+    # one step 1 ulp off, every later step equal), so the losses match to 1e-6 and the weights exactly
+    assert after and all(a[k] == pytest.approx(b[k], rel=1e-6) for k in after), \
+        [(k, a[k], b[k]) for k in after if a[k] != b[k]][:3]
+    ref_state, out_state = load_checkpoint(ref / "last.pt"), load_checkpoint(out / "last.pt")
+    assert ref_state["epoch"] == out_state["epoch"] == epochs - 1
+    for name, value in ref_state["model"].items():
+        assert torch.equal(value, out_state["model"][name]), name
 
 
 def step_lrs(run: Path) -> list[float]:
