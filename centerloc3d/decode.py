@@ -22,13 +22,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .constants import CLASS_NAMES, OUTPUT_STRIDE
+from .constants import CLASS_NAMES, OUTPUT_STRIDE, PLACEMENTS
 from .geometry import backproject_points, box_2d, box_vertices, perspective_from_center, project_points, projected_center
 from .io.svld3d import Annotation, ObjectLabel
 from .losses.regression import gather_feature
 
 STRIDE = OUTPUT_STRIDE  # the name this module has always exported
-PLACEMENTS = ("centroid", "base")
 
 
 @dataclass
@@ -159,7 +158,7 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
     vertex_in = vertex.reshape(b, k, 8, 2) * input_size                          # (B, k, 8, 2) input px
     if placement == "base":
         base_in = centroid_in + gather_feature(outputs["base"], cell).to(torch.float64) * stride
-        foot, depth = backproject_points(P, base_in, torch.zeros_like(dims[..., 2]), return_depth=True)
+        foot, depth = backproject_points(P, base_in, 0.0, return_depth=True)
         center3d = torch.cat([foot[..., :2], dims[..., 2:] / 2.0], -1)
         centroid_in = project_points(P, center3d)
     else:

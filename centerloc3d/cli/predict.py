@@ -37,7 +37,9 @@ def add_parser(sub) -> None:
 
 def add_placement_argument(p) -> None:
     """``--placement centroid|base`` (default None: the checkpoint's ``eval.placement``), for predict and eval."""
-    p.add_argument("--placement", choices=("centroid", "base"), default=None,
+    from ..constants import PLACEMENTS
+
+    p.add_argument("--placement", choices=PLACEMENTS, default=None,
                    help="where a box stands: centroid (the paper's, at half its height) or base (the base head's "
                         "bottom-face point on the road; a model trained with model.base_head); default: the checkpoint's")
 

@@ -34,6 +34,7 @@ import math
 import numpy as np
 
 from ..constants import OUTPUT_STRIDE
+from ..geometry import bottom_center_2d
 from .sample import Sample
 
 STRIDE = OUTPUT_STRIDE  # the name this module has always exported
@@ -64,19 +65,6 @@ def draw_gaussian(heatmap: np.ndarray, center: tuple[int, int], radius: int) -> 
     region = heatmap[y - top:y + bottom, x - left:x + right]
     patch = g[radius - top:radius + bottom, radius - left:radius + right]
     np.maximum(region, patch, out=region)
-
-
-def bottom_center_2d(vertex2d: np.ndarray) -> np.ndarray:
-    """``(N, 2)``: the image of the bottom face's centre of boxes with projected vertices ``vertex2d (N, 8, 2)``
-    (official order: bottom 0-3 around the face), the crossing of the diagonals 0-2 and 1-3 (pixels). A face seen
-    edge-on (a camera at the road's height: its diagonals on one line) gives the mean of its corners, on that line."""
-    v = np.asarray(vertex2d, dtype=np.float64).reshape(-1, 8, 2)
-    a, c, b, d = v[:, 0], v[:, 2], v[:, 1], v[:, 3]
-    r, s = c - a, d - b
-    denom = r[:, 0] * s[:, 1] - r[:, 1] * s[:, 0]
-    flat = np.abs(denom) <= 1e-9 * np.linalg.norm(r, axis=1) * np.linalg.norm(s, axis=1)
-    t = ((b - a)[:, 0] * s[:, 1] - (b - a)[:, 1] * s[:, 0]) / np.where(flat, 1.0, denom)
-    return np.where(flat[:, None], v[:, :4].mean(1), a + t[:, None] * r)
 
 
 def encode_targets(sample: Sample, num_classes: int = 3, max_objects: int = 128, min_overlap: float = 0.7) -> dict:

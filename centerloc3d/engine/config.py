@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config_schema import ConfigError, build, load_yaml, spec
+from ..constants import PLACEMENTS
 from ..data.augment import AugmentConfig
 
 
@@ -124,7 +125,7 @@ class EvalSection:
         "the model's operating point: the least score 'centerloc3d predict' keeps by default (None: score_threshold)")))
     one_class_per_peak: bool = field(default=False, metadata=spec(doc=(
         "decode peaks on each cell's best class and keep that class alone (False: peaks per class, CenterNet's)")))
-    placement: str = field(default="centroid", metadata=spec(choices=("centroid", "base"), doc=(
+    placement: str = field(default="centroid", metadata=spec(choices=PLACEMENTS, doc=(
         "where a box stands: centroid (the paper's: the 2D centroid back-projected at half the predicted height) "
         "or base (the base head's point, the bottom face's centre, back-projected onto the road; needs "
         "model.base_head: true)")))

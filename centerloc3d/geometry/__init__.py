@@ -1,6 +1,7 @@
 """One camera model and one box convention, shared by everything (no torch, no pyrender here)."""
 from .boxes import (
     PERSPECTIVES,
+    bottom_center_2d,
     box_2d,
     box_corners_bev,
     box_from_base_point,
@@ -18,7 +19,7 @@ from .projection import array_module, backproject_points, project_points, transf
 __all__ = [
     "CameraModel", "rotation_matrix", "angles_from_rotation", "as_camera", "road_vanishing_point_angles",
     "project_points", "backproject_points", "transform_projection", "array_module",
-    "box_vertices", "box_from_base_point", "boxes_from_vertices", "box_2d", "projected_center",
+    "box_vertices", "box_from_base_point", "boxes_from_vertices", "box_2d", "bottom_center_2d", "projected_center",
     "box_corners_bev", "perspective_from_center", "perspective_sign", "project_box",
     "normalize_yaw", "PERSPECTIVES",
 ]

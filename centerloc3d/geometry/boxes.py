@@ -200,6 +200,19 @@ def box_2d(vertices2d, image_size=None) -> np.ndarray:
     return np.concatenate([lo, hi - lo], axis=-1)
 
 
+def bottom_center_2d(vertex2d: np.ndarray) -> np.ndarray:
+    """``(N, 2)``: the image of the bottom face's centre of boxes with projected vertices ``vertex2d (N, 8, 2)``
+    (official order: bottom 0-3 around the face), the crossing of the diagonals 0-2 and 1-3 (pixels). A face seen
+    edge-on (a camera at the road's height: its diagonals on one line) gives the mean of its corners, on that line."""
+    v = np.asarray(vertex2d, dtype=np.float64).reshape(-1, 8, 2)
+    a, c, b, d = v[:, 0], v[:, 2], v[:, 1], v[:, 3]
+    r, s = c - a, d - b
+    denom = r[:, 0] * s[:, 1] - r[:, 1] * s[:, 0]
+    flat = np.abs(denom) <= 1e-9 * np.linalg.norm(r, axis=1) * np.linalg.norm(s, axis=1)
+    t = ((b - a)[:, 0] * s[:, 1] - (b - a)[:, 1] * s[:, 0]) / np.where(flat, 1.0, denom)
+    return np.where(flat[:, None], v[:, :4].mean(1), a + t[:, None] * r)
+
+
 def projected_center(camera, vertices) -> np.ndarray:
     """The official 2D centroid (``veh_loc_2d``): the projection of the 3D box centre.
 

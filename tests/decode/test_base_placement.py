@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from centerloc3d.data.targets import STRIDE, bottom_center_2d
+from centerloc3d.data.targets import STRIDE
 from centerloc3d.decode import decode
-from centerloc3d.geometry import CameraModel, box_vertices, project_points
+from centerloc3d.geometry import CameraModel, bottom_center_2d, box_vertices, project_points
 
 IN_W, IN_H = 640, 320
 SRC = (1920, 1080)
