@@ -319,6 +319,16 @@ def print_real_2d(boxes: dict) -> None:
               f"vehicles within {boxes['within']:.0f} m at 3D IoU >= 0.5")
 
 
+def operating_point_line(metrics_file: Path) -> str:
+    """Print and return what the model finds of the CARS of an evaluation at its operating point (the issue's target
+    measure: found at 3D IoU 0.5 within 120 m, detections on nothing), from the report's operating-point section."""
+    from centerloc3d.metrics.operating_point import summary_line
+
+    line = summary_line(json.loads(metrics_file.read_text())["operating_point"], within=120.0, class_name="Car")
+    print(f"   {line}")
+    return line
+
+
 def real_report(title: str, metrics_file: Path, predictions: Path) -> dict:
     """AP on the labelled real frame (metrics_file) and, for each labelled vehicle, the nearest detection of
     ``predictions``: its ground distance (m) and the paper's localisation precision 1 - distance / range."""
@@ -448,6 +458,7 @@ def main(argv=None) -> int:
         sh(bindir / "centerloc3d", "eval", "--checkpoint", ckpt, "--data", labelled_real_root(), "--split", "all",
            "--region", "120", "25", "--score-threshold", PREDICT_THRESHOLD, "--out", OUT / f"eval_real_{tag}", "--quiet")
         synthetic = headline(f"{name}: held-out synthetic frames of A_real", OUT / f"eval_synthetic_{tag}" / "metrics.json")
+        synthetic["operating_point"] = operating_point_line(OUT / f"eval_synthetic_{tag}" / "metrics.json")
         real = real_report(f"{name}: the labelled REAL frame (1 labelled car; unlabelled vehicles not scored)",
                            OUT / f"eval_real_{tag}" / "metrics.json", OUT / f"predict_real_{tag}")
         boxes = real_2d_report(OUT / f"predict_real_{tag}")

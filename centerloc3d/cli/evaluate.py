@@ -18,6 +18,9 @@ def add_parser(sub) -> None:
                    help="P_loc/P_dim with the official many-to-many counting instead of one-to-one matches")
     p.add_argument("--K", type=int, default=None)
     p.add_argument("--score-threshold", type=float, default=None)
+    p.add_argument("--operating-threshold", type=float, default=None, metavar="SCORE",
+                   help="the report's operating point: vehicles found by distance and detections on nothing at this "
+                        "score (default: the checkpoint's eval.predict_threshold; none without one)")
     p.add_argument("--one-class-per-peak", choices=("true", "false"), default=None,
                    help="decode one class per peak (true) or peaks per class (false); default: the checkpoint's eval section")
     add_placement_argument(p)
@@ -35,6 +38,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..engine.evaluate import evaluate_checkpoint, headline, skipped_line
+    from ..metrics.operating_point import summary_line
 
     split = None if args.split == "all" else args.split
     out = Path(args.out) if args.out else Path(args.checkpoint).parent / f"eval_{args.split}"
@@ -42,8 +46,11 @@ def run(args) -> int:
                                  one_to_one=not args.official_matching, K=args.K, score_threshold=args.score_threshold,
                                  flat_list=args.flat_list, progress=not args.quiet,
                                  one_class_per_peak=None if args.one_class_per_peak is None else args.one_class_per_peak == "true",
-                                 runtime=args.runtime, onnx=args.onnx, placement=args.placement)
+                                 runtime=args.runtime, onnx=args.onnx, placement=args.placement,
+                                 operating_threshold=args.operating_threshold)
     print(headline(result))
+    if result["operating_point"] is not None:
+        print(summary_line(result["operating_point"]))
     print(f"report: {out / 'report.md'}")
     if result["settings"]["skipped_files"]:
         print(f"centerloc3d: warning: {skipped_line(result['settings']['skipped_files'])}", file=sys.stderr)

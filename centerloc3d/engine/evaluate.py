@@ -27,7 +27,7 @@ from ..data.dataset import Source, SVLD3DDataset
 from ..geometry import box_2d, box_from_base_point, boxes_from_vertices
 from ..io.files import write_text_atomic
 from ..metrics import evaluate, write_report
-from .inference import Predictor
+from .inference import Predictor, training_state
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +79,26 @@ def truth_of(sample) -> dict:
             "cls": sample.cls.astype(int)}
 
 
+def _operating_threshold(checkpoint, asked: float | None, score_threshold: float) -> float | None:
+    """The operating point to report: ``asked``, else the checkpoint's ``eval.predict_threshold`` (None: none).
+
+    Raises:
+        ValueError: ``asked`` below ``score_threshold`` (the decoding drops what it would count). The checkpoint's own
+            operating point below it only leaves the section out, with a warning.
+    """
+    if asked is not None:
+        if asked < score_threshold:
+            raise ValueError(f"operating threshold {asked:g} is below the decoding's score threshold "
+                             f"{score_threshold:g}: lower --score-threshold to evaluate it")
+        return float(asked)
+    own = training_state(checkpoint)["config"].get("eval", {}).get("predict_threshold")
+    if own is not None and own < score_threshold:
+        log.warning("no operating-point section: the checkpoint's eval.predict_threshold %g is below the score "
+                    "threshold %g of this evaluation", own, score_threshold)
+        return None
+    return own
+
+
 def detections_of(det) -> dict:
     return {"boxes3d": det.box3d.reshape(-1, 7), "boxes2d": box_2d(det.vertex2d).reshape(-1, 4),
             "cls": det.cls.astype(int), "scores": det.score}
@@ -87,8 +107,12 @@ def detections_of(det) -> dict:
 def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=None, region=None, one_to_one: bool = True,
                         K: int | None = None, score_threshold: float | None = None, flat_list=None,
                         progress: bool = True, one_class_per_peak: bool | None = None, runtime: str = "torch",
-                        onnx=None, placement: str | None = None) -> dict:
+                        onnx=None, placement: str | None = None, operating_threshold: float | None = None) -> dict:
     """Run a checkpoint over a split and write ``metrics.json``, ``report.md`` and plots into ``out_dir``.
+
+    ``operating_threshold``: the score of the report's operating-point section (truths found and detections on
+    nothing at that score, by distance; :mod:`centerloc3d.metrics.operating_point`); None: the checkpoint's
+    ``eval.predict_threshold``, and no such section when it has none.
 
     ``K``, ``score_threshold``, ``one_class_per_peak``, ``placement``: decoding settings replacing the checkpoint's
     (None: its own).
@@ -100,6 +124,7 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
         raise ValueError(f"--onnx {onnx} needs --runtime onnxruntime")
     predictor = Predictor.from_checkpoint(checkpoint, runtime=runtime, onnx=onnx, K=K, score_threshold=score_threshold,
                                           one_class_per_peak=one_class_per_peak, placement=placement)
+    operating_threshold = _operating_threshold(checkpoint, operating_threshold, predictor.score_threshold)
     dataset = SVLD3DDataset([Source(str(root), split=split, flat_list=flat_list)], input_size=predictor.input_size,
                             resize=predictor.resize, crop=predictor.crop, augment=None)
     regions = scene_regions(root, sorted({e.calib.stem for e in dataset.entries}), region)  # refused before the run
@@ -118,7 +143,8 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
     if not truths:
         raise ValueError(f"{root}: no image of split {split!r} could be evaluated ({len(dataset.skipped)} skipped)")
     regions = {s: regions[s] for s in sorted(set(scene_of))}
-    result = evaluate(detections, truths, regions, scene_of, one_to_one=one_to_one)
+    result = evaluate(detections, truths, regions, scene_of, one_to_one=one_to_one,
+                      operating_threshold=operating_threshold)
     fps = 1.0 / float(np.mean(seconds[1:] if len(seconds) > 1 else seconds))
     result["settings"].update({"checkpoint": str(checkpoint), "root": str(root), "split": split, "fps": fps,
                                "runtime": runtime, "onnx": None if onnx is None else str(onnx),

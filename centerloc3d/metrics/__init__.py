@@ -3,6 +3,7 @@
 - :mod:`.iou`: exact yawed 3D IoU, bird's-eye-view IoU, 2D rectangle IoU;
 - :mod:`.ap`: VOC matching, precision/recall and 11-point / all-point AP;
 - :mod:`.localization`: P_loc / E_loc and P_dim / E_dim of matched pairs;
+- :mod:`.operating_point`: what a model finds at one score threshold, by distance;
 - :mod:`.report`: the whole evaluation of a dataset and its report files.
 """
 from .ap import average_precision, evaluate_ap, match_detections

@@ -35,6 +35,7 @@ from .localization import (
     dimension_precision,
     localization_precision,
 )
+from .operating_point import operating_point
 
 DEFAULT_CLASS_NAMES = dict(enumerate(CLASS_NAMES))  # {0: "Car", 1: "Truck", 2: "Bus"}
 AP_METHODS = ("11point", "all")
@@ -140,7 +141,7 @@ def _block(images, dets, gts, ious, rows, classes, names, ap_specs, want_curves=
 def evaluate(detections: Sequence[dict], truths: Sequence[dict], regions: dict, scene_of: Sequence,
              one_to_one: bool = True, *, classes=None, class_names: dict | None = None,
              ap3d_thresholds=(0.5, 0.7), ap2d_thresholds=(0.5, 0.7), match_threshold: float = 0.5,
-             bev_image: int | None = None) -> dict:
+             bev_image: int | None = None, operating_threshold: float | None = None) -> dict:
     """The paper's metrics over a dataset (see the module docstring for inputs and choices).
 
     Args:
@@ -153,6 +154,8 @@ def evaluate(detections: Sequence[dict], truths: Sequence[dict], regions: dict, 
         ap3d_thresholds, ap2d_thresholds: IoU thresholds of AP3D and AP2D.
         match_threshold: 3D IoU of the pairs entering P_loc / P_dim.
         bev_image: image drawn in the top view (default: the first one with truths).
+        operating_threshold: a score threshold (the model's operating point): adds ``operating_point``, the truths
+            found and the detections on nothing at that score, by distance (:mod:`.operating_point`); None: none.
 
     Returns:
         dict with ``settings``; ``overall`` and ``scenes[scene]`` blocks, each
@@ -163,7 +166,8 @@ def evaluate(detections: Sequence[dict], truths: Sequence[dict], regions: dict, 
         (overall precision/recall per AP metric and class); ``objects`` (one
         dict per matched pair: image, scene, cls, score, iou3d, distance =
         hypot(x, y) of the truth (m), signed errors dx, dy, dz, dl, dw, dh
-        (pred - truth, m), e_loc, p_loc, e_dim, p_dim); ``bev`` (the boxes of one image).
+        (pred - truth, m), e_loc, p_loc, e_dim, p_dim); ``bev`` (the boxes of one image); ``operating_point``
+        (overall; None without ``operating_threshold``).
     """
     if len(detections) != len(truths) or len(scene_of) != len(truths):
         raise ValueError(f"detections, truths and scene_of need one entry per image, got "
@@ -207,7 +211,9 @@ def evaluate(detections: Sequence[dict], truths: Sequence[dict], regions: dict, 
                 "regions": {str(s): [float(v) for v in regions[s]] for s in dict.fromkeys(scene_of)},
                 "matching": "VOC greedy, class-aware, IoU > threshold" + ("" if one_to_one else
                             "; P_loc/P_dim pairs many-to-many (official code)")}
-    return {"settings": settings, "overall": overall, "scenes": scenes, "curves": curves, "objects": rows, "bev": bev}
+    op = None if operating_threshold is None else operating_point(dets, gts, ious, operating_threshold, classes, names)
+    return {"settings": settings, "overall": overall, "scenes": scenes, "curves": curves, "objects": rows, "bev": bev,
+            "operating_point": op}
 
 
 def write_report(result: dict, out_dir) -> dict:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.files import write_text_atomic
+from .operating_point import markdown_operating_point
 from .plots import plot_bev, plot_dimension_errors, plot_location_errors, plot_pr_curves
 
 OBJECT_COLUMNS = ("image", "scene", "cls", "cls_name", "det", "gt", "score", "iou3d", "distance", "x_gt", "y_gt", "z_gt",
@@ -70,6 +71,8 @@ def markdown_report(result: dict) -> str:
             cells = [scope, name, str(v["n_matched"]), _pct(v["P_loc"]), _m(v["E_loc"]), _pct(v["P_dim"]), _m(v["E_dim"])]
             cells += [_m(v[f"err_{a}"]) for a in "xyzlwh"]
             lines.append("| " + " | ".join(cells) + " |")
+    if result.get("operating_point") is not None:
+        lines += [""] + markdown_operating_point(result["operating_point"])
     return "\n".join(lines) + "\n"
 
 
@@ -88,6 +91,8 @@ def write_report_files(result: dict, out_dir) -> dict:
     paths = {name: out / name for name in ("metrics.json", "report.md", "objects.csv", "errors_vs_distance.png",
                                            "dimension_errors_vs_distance.png", "bev.png", "pr_curves.png")}
     summary = {k: result[k] for k in ("settings", "overall", "scenes")}
+    if result.get("operating_point") is not None:
+        summary["operating_point"] = result["operating_point"]
     write_text_atomic(paths["metrics.json"], json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
     write_text_atomic(paths["report.md"], markdown_report(result))
     write_text_atomic(paths["objects.csv"], objects_csv(result["objects"]))

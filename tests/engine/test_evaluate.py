@@ -232,3 +232,23 @@ def test_eval_cli_writes_metrics_and_report(checkpoint, engine_data, tmp_path):
     report = (out / "report.md").read_text()
     assert "| all scenes | all |" in report and "| scene eng |" in report
     assert "Speed: " in report and "FPS" in report and "Skipped" not in report
+
+
+def test_eval_cli_operating_point_counts_every_kept_detection_and_truth(checkpoint, engine_data, tmp_path):
+    """At the decoding's own score threshold the operating point keeps every decoded detection and sees every truth:
+    its counts must agree with the AP section's; below that threshold it is refused before anything runs."""
+    out = tmp_path / "report"
+    r = cli("eval", "--checkpoint", checkpoint, "--data", engine_data, "--split", "all", "--out", out, "--quiet",
+            "--score-threshold", "0.1", "--operating-threshold", "0.1")
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[1].startswith("at score >= 0.1: truths found at 3D IoU 0.5 ") and lines[2].startswith("report: ")
+    m = json.loads((out / "metrics.json").read_text())
+    op, o = m["operating_point"], m["overall"]
+    assert op["threshold"] == 0.1 and op["n_det"] == o["n_det"] and op["all"][-1]["within_n_gt"] == o["n_gt"]
+    assert sum(r["n_gt"] for r in op["all"]) == o["n_gt"] and len(op["per_image_on_nothing"]) == o["n_images"]
+    assert "## At the operating point (score >= 0.1)" in (out / "report.md").read_text()
+    low = cli("eval", "--checkpoint", checkpoint, "--data", engine_data, "--split", "all", "--out", tmp_path / "x",
+              "--quiet", "--operating-threshold", "0.05")
+    assert low.returncode != 0 and "operating threshold 0.05 is below the decoding's score threshold 0.1" in low.stderr
+    assert not (tmp_path / "x").exists()
