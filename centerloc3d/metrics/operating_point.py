@@ -74,8 +74,8 @@ def operating_point(dets: Sequence[dict], gts: Sequence[dict], ious: dict, thres
     threshold = float(threshold)
     if not math.isfinite(threshold):
         raise ValueError(f"operating-point threshold must be a finite score, got {threshold}")
-    dist = [np.hypot(g["boxes3d"][:, 0], g["boxes3d"][:, 1]) for g in gts]
-    bands = distance_bands(np.concatenate(dist) if dist else np.zeros(0), band_width)
+    all_dist = np.concatenate([np.hypot(g["boxes3d"][:, 0], g["boxes3d"][:, 1]) for g in gts]) if gts else np.zeros(0)
+    bands = distance_bands(all_dist, band_width)
     found, per_image, n_det, unmatched = [], [], 0, 0
     for i, (d, g) in enumerate(zip(dets, gts)):
         image_ious = {k: v[i] for k, v in ious.items()}
@@ -86,7 +86,6 @@ def operating_point(dets: Sequence[dict], gts: Sequence[dict], ious: dict, thres
         n_det += len(tp3)
         unmatched += int((~tp3).sum())
     all_cls = np.concatenate([g["cls"] for g in gts]) if gts else np.zeros(0, int)
-    all_dist = np.concatenate(dist) if dist else np.zeros(0)
     all_found = {name: np.concatenate([f[name] for f in found]) if found else np.zeros(0, bool) for name, _, _ in MATCHES}
 
     def rows(mask) -> list[dict]:
@@ -106,11 +105,13 @@ def operating_point(dets: Sequence[dict], gts: Sequence[dict], ious: dict, thres
             "classes": {names(c): rows(all_cls == c) for c in classes}, "all": rows(np.ones(len(all_cls), bool))}
 
 
+def _count(k: int, n: int, sep: str = " / ") -> str:
+    """``k`` of ``n`` with its percentage (``-`` when ``n`` is 0)."""
+    return f"{k}{sep}{n} ({100.0 * k / n:.0f} %)" if n else "-"
+
+
 def markdown_operating_point(op: dict) -> list[str]:
     """Lines of the report's section on the operating point (counts and percentages per distance band)."""
-    def cell(k, n):
-        return f"{k} / {n} ({100.0 * k / n:.0f} %)" if n else "-"
-
     lines = [f"## At the operating point (score >= {op['threshold']:g})", "",
              f"{op['n_det']} detections in {op['n_images']} images; {op['on_nothing']} on nothing (2D IoU <= 0.5 "
              f"with every truth), {op['unmatched_3d@0.5']} not matched at 3D IoU 0.5 (misplaced or duplicates). "
@@ -122,10 +123,10 @@ def markdown_operating_point(op: dict) -> list[str]:
         for (lo, hi), r in zip(op["bands"], rows):
             if not r["n_gt"] and not r["within_n_gt"]:
                 continue
-            lines.append(f"| {name} | {lo:g}-{hi:g} | {r['n_gt']} | {cell(r['found_2d@0.5'], r['n_gt'])} | "
-                         f"{cell(r['found_3d@0.5'], r['n_gt'])} | {cell(r['found_3d@0.7'], r['n_gt'])} | "
-                         f"{r['within_n_gt']} | {cell(r['within_found_3d@0.5'], r['within_n_gt'])} | "
-                         f"{cell(r['within_found_3d@0.7'], r['within_n_gt'])} |")
+            lines.append(f"| {name} | {lo:g}-{hi:g} | {r['n_gt']} | {_count(r['found_2d@0.5'], r['n_gt'])} | "
+                         f"{_count(r['found_3d@0.5'], r['n_gt'])} | {_count(r['found_3d@0.7'], r['n_gt'])} | "
+                         f"{r['within_n_gt']} | {_count(r['within_found_3d@0.5'], r['within_n_gt'])} | "
+                         f"{_count(r['within_found_3d@0.7'], r['within_n_gt'])} |")
     return lines + [""]
 
 
@@ -133,10 +134,10 @@ def summary_line(op: dict, within: float = 120.0, class_name: str | None = None)
     """One line: truths found at 3D IoU 0.5 / 0.7 and 2D IoU 0.5, overall and within ``within`` m (rounded up to a
     band edge), and the detections on nothing, at the operating point; ``class_name``: that class's truths only."""
     rows = op["all"] if class_name is None else op["classes"][class_name]
-    last, near = rows[-1], next((r for (lo, hi), r in zip(op["bands"], rows) if hi >= within), rows[-1])
-    edge = next((hi for lo, hi in op["bands"] if hi >= within), op["bands"][-1][1])
+    k = next((i for i, (_, hi) in enumerate(op["bands"]) if hi >= within), len(rows) - 1)
+    last, near, edge = rows[-1], rows[k], op["bands"][k][1]
     what = "truths" if class_name is None else f"{class_name} truths"
-    frac = lambda k, n: f"{k} of {n}" + (f" ({100.0 * k / n:.0f} %)" if n else "")
+    frac = lambda k, n: _count(k, n, " of ") if n else f"{k} of {n}"  # noqa: E731
     per_image = op["per_image_on_nothing"]
     return (f"at score >= {op['threshold']:g}: {what} found at 3D IoU 0.5 {frac(last['within_found_3d@0.5'], last['within_n_gt'])}, "
             f"within {edge:g} m {frac(near['within_found_3d@0.5'], near['within_n_gt'])} "
