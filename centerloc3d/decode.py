@@ -13,6 +13,12 @@ back-projects onto the road (z = 0), its centre h / 2 above. Back-projected
 at z = h / 2, a height error dh moves a box along the road by about
 (dh / 2) y / (H - h / 2) (H the camera height, y the distance: 3-6 dh at
 60-120 m for a 10 m mast); on the road plane it does not move it.
+
+``size_scale`` (a camera's size calibration, ``eval.size_scale``; not the
+paper's): each class's decoded ``(l, w, h)`` times its factors, the box
+scaled about the centre of its bottom face (where it stands on the road
+stays put, its centre rises to the new h / 2). See
+:mod:`centerloc3d.engine.size_calibration`.
 """
 from __future__ import annotations
 
@@ -82,7 +88,7 @@ def _apply_homography(A: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
 def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 0.1,
            class_names=CLASS_NAMES, stride: int = STRIDE, min_dim: float = 1e-2,
            drop_above_horizon: bool = True, one_class_per_peak: bool = False,
-           placement: str = "centroid") -> list[Detections]:
+           placement: str = "centroid", size_scale=None) -> list[Detections]:
     """Decode a batch of head outputs into per-image detections in original-image pixels.
 
     Args:
@@ -109,6 +115,8 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
         placement: ``'centroid'`` (the paper's: the 2D centroid back-projected at z = h / 2) or ``'base'``
             (the image point centroid + ``base`` back-projected at z = 0, the centre h / 2 above it; needs the
             ``base`` output). Either way ``centroid2d`` is the projection of the returned centre.
+        size_scale: ``(C, 3)`` multipliers of the decoded ``(l, w, h)`` per class (:func:`size_scale_matrix`), applied
+            after the placement about the bottom face's centre (x, y kept, z = the new h / 2), or None.
 
     Returns:
         One :class:`Detections` per image, sorted by descending score.
@@ -163,6 +171,13 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
         centroid_in = project_points(P, center3d)
     else:
         center3d, depth = backproject_points(P, centroid_in, dims[..., 2] / 2.0, return_depth=True)
+    if size_scale is not None:
+        factors = torch.as_tensor(np.asarray(size_scale, dtype=np.float64), device=dev)
+        if factors.shape != (c, 3):
+            raise ValueError(f"decode: size_scale must be ({c}, 3) factors (one row per class), got {tuple(factors.shape)}")
+        dims = dims * factors[cls]
+        center3d = torch.cat([center3d[..., :2], dims[..., 2:] / 2.0], -1)
+        centroid_in = project_points(P, center3d)
 
     A_inv = torch.linalg.inv(A)
     centroid = _apply_homography(A_inv, centroid_in)
@@ -178,6 +193,25 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
     keep = keep.cpu().numpy()
     names = tuple(class_names)
     return [Detections(**{name: a[i][keep[i]] for name, a in arrays.items()}, class_names=names) for i in range(b)]
+
+
+def size_scale_matrix(size_scale: dict | None, class_names=CLASS_NAMES) -> np.ndarray | None:
+    """``(C, 3)`` factors of :func:`decode` from ``{class name: (l, w, h) factors}`` (the classes left out: 1), or None.
+
+    Raises ValueError for an unknown class name or a factor that is not a finite number > 0.
+    """
+    if size_scale is None:
+        return None
+    names = tuple(class_names)
+    out = np.ones((len(names), 3))
+    for name, factors in size_scale.items():
+        if name not in names:
+            raise ValueError(f"size_scale: unknown class {name!r} (classes: {', '.join(names)})")
+        f = np.asarray(factors, dtype=np.float64)
+        if f.shape != (3,) or not np.all(np.isfinite(f)) or np.any(f <= 0):
+            raise ValueError(f"size_scale: {name} needs three finite factors > 0 for (l, w, h), got {factors!r}")
+        out[names.index(name)] = f
+    return out
 
 
 def detections_to_annotation(det: Detections, image_filename: str, calibfile: str, image_size, P=None) -> Annotation:

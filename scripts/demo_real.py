@@ -7,9 +7,12 @@
 4. Round 0: configs/demo_real.yaml trained on the synthetic frames.
 5. Pseudo-labels on the UNLABELLED real frames (``centerloc3d pseudo-label``: confident detections that pass
    the geometric checks), then round 1: fine-tuning on synthetic + pseudo-labelled real frames.
-6. Predictions on every real frame of the camera in ../shared/reference (annotated images and BEV), the
+6. The final model's sizes calibrated to the camera (``centerloc3d calibrate-sizes``: its mean decoded car size on
+   the unlabelled real frames mapped to the mean size of the official labels of five other frames of the camera,
+   DATA2021_val_excerpt.txt), in place: runs/demo-real/train/best.pt (``--raw-sizes``: not calibrated).
+7. Predictions on every real frame of the camera in ../shared/reference (annotated images and BEV), the
    metrics on the labelled real frame (one labelled car: recall and localisation only) beside the same
-   metrics on the held-out synthetic frames, for round 0 and round 1.
+   metrics on the held-out synthetic frames, for round 0, round 1 and round 1 with its sizes calibrated.
 """
 from __future__ import annotations
 
@@ -140,14 +143,31 @@ def official_calibration() -> Path:
     return next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))))
 
 
-def real_predictions(bindir: Path, checkpoint: Path, out: Path) -> None:
+def real_predictions(bindir: Path, checkpoint: Path, out: Path, raw_sizes: bool = False) -> None:
     calib = official_calibration()
     folder = OUT / "real_input"
     folder.mkdir(exist_ok=True)
     for f in real_frames():
         (folder / f.name).write_bytes(f.read_bytes())
     sh(bindir / "centerloc3d", "predict", "--checkpoint", checkpoint, "--calib", calib, folder, "--out", out,
-       "--score-threshold", PREDICT_THRESHOLD, "--quiet")
+       "--score-threshold", PREDICT_THRESHOLD, "--quiet", *(["--raw-sizes"] if raw_sizes else []))
+
+
+def unlabelled_input() -> Path:
+    """A folder holding copies of the unlabelled real frames (what pseudo-labels and the size calibration read)."""
+    folder = OUT / "pseudo_input"
+    folder.mkdir(exist_ok=True)
+    for f in unlabelled_real_frames():
+        (folder / f.name).write_bytes(f.read_bytes())
+    return folder
+
+
+def calibrate_sizes(bindir: Path, checkpoint: Path) -> None:
+    """Calibrate ``checkpoint``'s sizes in place (``centerloc3d calibrate-sizes``): its mean decoded size per class on
+    the unlabelled real frames mapped to the mean size of the official labels of OFFICIAL_EXCERPT (five other frames
+    of the camera; only their sizes are read). The labelled real frame is not measured."""
+    sh(bindir / "centerloc3d", "calibrate-sizes", "--checkpoint", checkpoint, "--calib", official_calibration(),
+       unlabelled_input(), "--reference", OFFICIAL_EXCERPT, "--out", checkpoint, "--quiet")
 
 
 BOXES_2D = ROOT / "scenes" / "labels" / "A_real_frames_2d.yaml"  # hand-drawn boxes of real frames (not a scene)
@@ -363,6 +383,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(OUT), help="output folder (default: runs/demo-real); its data is reused")
     ap.add_argument("--train-frames", type=int, default=TRAIN_FRAMES)
     ap.add_argument("--no-pseudo", action="store_true", help="round 0 only (no pseudo-label round)")
+    ap.add_argument("--raw-sizes", action="store_true",
+                    help="leave the final model's sizes as the network decodes them (no 'centerloc3d calibrate-sizes')")
     ap.add_argument("--cpu-bf16", choices=("auto", "true", "false"), default=None,
                     help="replace the config's schedule.cpu_bf16 (false: float32 on any CPU)")
     ap.add_argument("--override", type=json.loads, default=None, metavar="JSON",
@@ -432,11 +454,7 @@ def main(argv=None) -> int:
     elif not args.no_pseudo:
         print("== 5. pseudo-labels on the unlabelled real frames, then round 1 (synthetic + pseudo-labelled real)",
               flush=True)
-        pseudo_in = OUT / "pseudo_input"
-        pseudo_in.mkdir(exist_ok=True)
-        for f in unlabelled_real_frames():
-            (pseudo_in / f.name).write_bytes(f.read_bytes())
-        sh(bindir / "centerloc3d", "pseudo-label", "--checkpoint", best, "--calib", calib, pseudo_in,
+        sh(bindir / "centerloc3d", "pseudo-label", "--checkpoint", best, "--calib", calib, unlabelled_input(),
            "--out", OUT / "pseudo", "--score-threshold", PSEUDO_THRESHOLD, "--road-scene", scene)
         real_source, round1_name = OUT / "pseudo", "round 1 (+ pseudo-labels)"
     if args.lift_frames or not args.no_pseudo:
@@ -444,19 +462,27 @@ def main(argv=None) -> int:
         resume = ["--resume"] if (round1 / "last.pt").exists() else []
         sh(bindir / "centerloc3d", "train", "--config", train_config("round1", real_source, args.cpu_bf16, args.override),
            "--out", round1, "--init-from", best, *resume)
-        rounds = {"round 0 (synthetic only)": best, round1_name: round1 / "best.pt"}
+        rounds = {"round 0 (synthetic only)": (best, True), round1_name: (round1 / "best.pt", True)}
     else:
-        rounds = {"round 0 (synthetic only)": best}
+        rounds = {"round 0 (synthetic only)": (best, True)}
+    final_name, (final, _) = list(rounds.items())[-1]
+    if not args.raw_sizes:
+        print("== 5b. the final model's sizes calibrated to the camera's official labels (centerloc3d calibrate-sizes)",
+              flush=True)
+        calibrate_sizes(bindir, final)
+        rounds[f"{final_name} + sizes calibrated"] = (final, False)
     print("== 6. predictions on the real frames; metrics on the labelled real frame and the synthetic test set",
           flush=True)
     results = {}
-    for i, (name, ckpt) in enumerate(rounds.items()):
-        tag = f"round{i}"
-        real_predictions(bindir, ckpt, OUT / f"predict_real_{tag}")
+    for i, (name, (ckpt, raw)) in enumerate(rounds.items()):
+        tag = f"round{i}" if raw else f"round{i - 1}_sizes"
+        raw_flag = ["--raw-sizes"] if raw else []
+        real_predictions(bindir, ckpt, OUT / f"predict_real_{tag}", raw_sizes=raw)
         sh(bindir / "centerloc3d", "eval", "--checkpoint", ckpt, "--data", OUT / "test", "--split", "all",
-           "--out", OUT / f"eval_synthetic_{tag}", "--quiet")
+           "--out", OUT / f"eval_synthetic_{tag}", "--quiet", *raw_flag)
         sh(bindir / "centerloc3d", "eval", "--checkpoint", ckpt, "--data", labelled_real_root(), "--split", "all",
-           "--region", "120", "25", "--score-threshold", PREDICT_THRESHOLD, "--out", OUT / f"eval_real_{tag}", "--quiet")
+           "--region", "120", "25", "--score-threshold", PREDICT_THRESHOLD, "--out", OUT / f"eval_real_{tag}", "--quiet",
+           *raw_flag)
         synthetic = headline(f"{name}: held-out synthetic frames of A_real", OUT / f"eval_synthetic_{tag}" / "metrics.json")
         synthetic["operating_point"] = operating_point_line(OUT / f"eval_synthetic_{tag}" / "metrics.json")
         real = real_report(f"{name}: the labelled REAL frame (1 labelled car; unlabelled vehicles not scored)",

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 
 def add_parser(sub) -> None:
-    from .predict import add_placement_argument
+    from .predict import add_decoding_arguments
 
     p = sub.add_parser("eval", help="evaluate a checkpoint: AP3D, AP2D, P_loc/E_loc, P_dim/E_dim, FPS, plots")
     p.add_argument("--checkpoint", required=True)
@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
                         "score (default: the checkpoint's eval.predict_threshold; none without one)")
     p.add_argument("--one-class-per-peak", choices=("true", "false"), default=None,
                    help="decode one class per peak (true) or peaks per class (false); default: the checkpoint's eval section")
-    add_placement_argument(p)
+    add_decoding_arguments(p)
     p.add_argument("--runtime", choices=("torch", "onnxruntime"), default="torch",
                    help="network runtime (default torch; onnxruntime: CPU, the same preprocessing, decoding and metrics)")
     p.add_argument("--onnx", default=None, metavar="MODEL.onnx",
@@ -47,7 +47,7 @@ def run(args) -> int:
                                  flat_list=args.flat_list, progress=not args.quiet,
                                  one_class_per_peak=None if args.one_class_per_peak is None else args.one_class_per_peak == "true",
                                  runtime=args.runtime, onnx=args.onnx, placement=args.placement,
-                                 operating_threshold=args.operating_threshold)
+                                 operating_threshold=args.operating_threshold, raw_sizes=args.raw_sizes)
     print(headline(result))
     if result["operating_point"] is not None:
         print(summary_line(result["operating_point"]))

@@ -13,7 +13,7 @@ def add_parser(sub) -> None:
                                                                        "(default: the checkpoint's eval.predict_threshold, its "
                                                                        "operating point, else its eval.score_threshold)")
     p.add_argument("--K", type=int, default=None, help="at most K detections per frame (default: the checkpoint's)")
-    add_placement_argument(p)
+    add_decoding_arguments(p)
     p.add_argument("--stride", type=int, default=1, help="every N-th frame (or image of a folder)")
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
     p.add_argument("--batch", type=int, default=1, help="frames per network call")
@@ -35,13 +35,17 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def add_placement_argument(p) -> None:
-    """``--placement centroid|base`` (default None: the checkpoint's ``eval.placement``), for predict and eval."""
+def add_decoding_arguments(p) -> None:
+    """``--placement centroid|base`` (default None: the checkpoint's ``eval.placement``) and ``--raw-sizes``, for
+    predict and eval."""
     from ..constants import PLACEMENTS
 
     p.add_argument("--placement", choices=PLACEMENTS, default=None,
                    help="where a box stands: centroid (the paper's, at half its height) or base (the base head's "
                         "bottom-face point on the road; a model trained with model.base_head); default: the checkpoint's")
+    p.add_argument("--raw-sizes", action="store_true",
+                   help="the network's own sizes, without the checkpoint's size calibration (eval.size_scale, written "
+                        "by 'centerloc3d calibrate-sizes')")
 
 
 def add_camera_arguments(p) -> None:
@@ -73,6 +77,6 @@ def run(args) -> int:
                      stride=args.stride, max_frames=args.max_frames, video_out=not args.no_video,
                      progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device,
                      brno_json=args.brno_json, runtime=args.runtime, onnx=args.onnx,
-                     overlap=not args.sequential, placement=args.placement)
+                     overlap=not args.sequential, placement=args.placement, raw_sizes=args.raw_sizes)
     print(result.summary())
     return 130 if result.interrupted else 0

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config_schema import ConfigError, build, load_yaml, spec
-from ..constants import PLACEMENTS
+from ..constants import CLASS_NAMES, PLACEMENTS
 from ..data.augment import AugmentConfig
 
 
@@ -130,6 +130,10 @@ class EvalSection:
         "or base (the base head's point, the bottom face's centre, back-projected onto the road; needs "
         "model.base_head: true)")))
     region: tuple[float, ...] | None = field(default=None, metadata=spec(gt=0, length=2, doc="(D_ry, D_rx) m; default: the scenes'"))
+    size_scale: dict[str, tuple[float, ...]] | None = field(default=None, metadata=spec(
+        choices=CLASS_NAMES, ge=0.5, le=2.0, length=3, doc=(
+            "a camera's size calibration: {class: [l, w, h] factors} applied to the decoded sizes, each box scaled "
+            "about its bottom face's centre (written by 'centerloc3d calibrate-sizes'; None: the network's sizes)")))
 
 
 @dataclass(frozen=True)

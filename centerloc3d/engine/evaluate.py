@@ -107,7 +107,8 @@ def detections_of(det) -> dict:
 def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=None, region=None, one_to_one: bool = True,
                         K: int | None = None, score_threshold: float | None = None, flat_list=None,
                         progress: bool = True, one_class_per_peak: bool | None = None, runtime: str = "torch",
-                        onnx=None, placement: str | None = None, operating_threshold: float | None = None) -> dict:
+                        onnx=None, placement: str | None = None, operating_threshold: float | None = None,
+                        raw_sizes: bool = False) -> dict:
     """Run a checkpoint over a split and write ``metrics.json``, ``report.md`` and plots into ``out_dir``.
 
     ``operating_threshold``: the score of the report's operating-point section (truths found and detections on
@@ -115,7 +116,7 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
     ``eval.predict_threshold``, and no such section when it has none.
 
     ``K``, ``score_threshold``, ``one_class_per_peak``, ``placement``: decoding settings replacing the checkpoint's
-    (None: its own).
+    (None: its own); ``raw_sizes``: the network's sizes, without the checkpoint's size calibration (``eval.size_scale``).
     ``runtime``, ``onnx``: the network runner, as for :meth:`Predictor.from_checkpoint` (``'onnxruntime'`` with ``onnx``
     an exported model of this checkpoint, float32 or INT8, or None to export it on the fly); the preprocessing,
     decoding and metrics are the same for every runtime.
@@ -123,7 +124,7 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
     if onnx is not None and runtime != "onnxruntime":
         raise ValueError(f"--onnx {onnx} needs --runtime onnxruntime")
     predictor = Predictor.from_checkpoint(checkpoint, runtime=runtime, onnx=onnx, K=K, score_threshold=score_threshold,
-                                          one_class_per_peak=one_class_per_peak, placement=placement)
+                                          one_class_per_peak=one_class_per_peak, placement=placement, raw_sizes=raw_sizes)
     operating_threshold = _operating_threshold(checkpoint, operating_threshold, predictor.score_threshold)
     dataset = SVLD3DDataset([Source(str(root), split=split, flat_list=flat_list)], input_size=predictor.input_size,
                             resize=predictor.resize, crop=predictor.crop, augment=None)
@@ -150,6 +151,7 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
                                "runtime": runtime, "onnx": None if onnx is None else str(onnx),
                                "K": predictor.K, "score_threshold": predictor.score_threshold,
                                "one_class_per_peak": predictor.one_class_per_peak, "placement": predictor.placement,
+                               "size_scale": predictor.size_scale,
                                "regions": {k: list(v) for k, v in regions.items()},
                                "skipped_files": list(dataset.skipped), "n_skipped_files": len(dataset.skipped)})
     if out_dir is not None:

@@ -15,7 +15,7 @@ import torch
 from ..data.dataset import normalize_image
 from ..data.sample import Sample
 from ..data.transforms import to_input_size
-from ..decode import Detections, decode
+from ..decode import Detections, decode, size_scale_matrix
 from ..model import CenterLoc3D
 from .checkpoint import load_checkpoint
 
@@ -52,6 +52,7 @@ class Predictor:
         resize: ``'letterbox'`` or ``'resize'`` (as in training).
         crop: ``(left, top, right, bottom)`` fractions of each image kept before the resize (as in training), or None.
         K, score_threshold, one_class_per_peak, placement: decoding settings (see :func:`~centerloc3d.decode.decode`).
+        size_scale: ``{class: (l, w, h) factors}``, the camera's size calibration (``eval.size_scale``), or None.
         channels_last: run in channels-last memory format (faster on CPU).
         runner: the network runner, ``images (B, 3, H, W) -> dict of head maps``
             (:class:`~centerloc3d.engine.onnx_export.TorchRunner` of ``model`` when None, or an
@@ -67,13 +68,14 @@ class Predictor:
     score_threshold: float = 0.1
     one_class_per_peak: bool = False
     placement: str = "centroid"
+    size_scale: dict | None = None
     channels_last: bool = True
     runner: object = None
 
     @classmethod
     def from_checkpoint(cls, checkpoint, device="cpu", runtime: str = "torch", onnx=None, dynamic_batch: bool = False,
                         spin: bool = False, threads: int | None = None, operating_point: bool = False,
-                        **overrides) -> "Predictor":
+                        raw_sizes: bool = False, **overrides) -> "Predictor":
         """The Predictor of a checkpoint with its data and eval settings.
 
         ``runtime``: ``'torch'`` or ``'onnxruntime'`` (CPU; ``onnx``: an exported model of this checkpoint, float32
@@ -82,7 +84,8 @@ class Predictor:
         whether they spin between calls, see :class:`~centerloc3d.engine.onnx_export.OnnxRuntimeRunner`: off by
         default, spinning they slow the Predictor's own preprocessing and decoding (torch) down, measured 2-20x);
         ``operating_point``: the score threshold is the config's ``eval.predict_threshold`` where it has one (the
-        model's operating point, for predictions) instead of ``eval.score_threshold`` (for evaluation).
+        model's operating point, for predictions) instead of ``eval.score_threshold`` (for evaluation);
+        ``raw_sizes``: decode the network's sizes, without the checkpoint's size calibration (``eval.size_scale``).
         """
         from .onnx_export import check_runtime
 
@@ -97,7 +100,8 @@ class Predictor:
                                                        and ev.get("predict_threshold") is not None
                                                        else ev.get("score_threshold", 0.1)),
                   one_class_per_peak=bool(ev.get("one_class_per_peak", False)),
-                  placement=ev.get("placement", "centroid"))
+                  placement=ev.get("placement", "centroid"),
+                  size_scale=None if raw_sizes else ev.get("size_scale"))
         kw.update({k: v for k, v in overrides.items() if v is not None})
         if runtime == "onnxruntime":
             from ..io.files import file_digest
@@ -117,6 +121,7 @@ class Predictor:
         return cls(model_from_state(state, device), **kw)
 
     def __post_init__(self):
+        self._size_factors = size_scale_matrix(self.size_scale)
         if self.runner is None:
             from .onnx_export import TorchRunner
 
@@ -138,7 +143,8 @@ class Predictor:
         out = self.runner(x)
         dets = decode(out, torch.from_numpy(np.stack([s.P for s in samples])),
                       torch.from_numpy(np.stack([s.A for s in samples])), K=self.K, score_threshold=self.score_threshold,
-                      one_class_per_peak=self.one_class_per_peak, placement=self.placement)
+                      one_class_per_peak=self.one_class_per_peak, placement=self.placement,
+                      size_scale=self._size_factors)
         self.last_seconds = time.perf_counter() - t0
         return dets
 

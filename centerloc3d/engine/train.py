@@ -480,7 +480,7 @@ class Trainer:
         n = min(self.cfg.log.images, len(self.val_ds))
         if n == 0:
             return
-        from ..decode import decode
+        from ..decode import decode, size_scale_matrix
         from .visualize import draw_prediction_vs_truth
 
         model = self.eval_model
@@ -490,7 +490,8 @@ class Trainer:
             out = model(images.to(self.device).to(memory_format=self.memory_format))
             dets = decode({k: v.float() for k, v in out.items()}, targets["P"], torch.eye(3).expand(n, 3, 3),
                           K=self.cfg.eval.K, score_threshold=self.cfg.eval.score_threshold,
-                          one_class_per_peak=self.cfg.eval.one_class_per_peak, placement=self.cfg.eval.placement)
+                          one_class_per_peak=self.cfg.eval.one_class_per_peak, placement=self.cfg.eval.placement,
+                          size_scale=size_scale_matrix(self.cfg.eval.size_scale))
         self.model.train()
         for i in range(n):
             picture = draw_prediction_vs_truth(images[i], targets, i, dets[i], self.cfg.data.input_size)
