@@ -1,6 +1,6 @@
 """A camera's size calibration (centerloc3d.engine.size_calibration, ``eval.size_scale``, ``centerloc3d
-calibrate-sizes``): the decoding's scaling about the bottom face, the factors by hand, the reference labels of real
-files, the config key, and the command end to end on a trained checkpoint."""
+calibrate-sizes``): the factors by hand, the reference labels of real files, the config key, and the command end to
+end on a trained checkpoint (the decoding's part: tests/decode/test_size_scale.py)."""
 import json
 
 import numpy as np
@@ -8,52 +8,7 @@ import pytest
 import torch
 
 from centerloc3d.config_schema import ConfigError
-from centerloc3d.decode import size_scale_matrix
 from centerloc3d.engine.size_calibration import reference_sizes, size_factors
-
-
-def _head_maps():
-    """Exact head maps of three cars of scene A's camera at 640x320 (tests/decode/test_base_placement.py)."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "decode"))
-    from test_base_placement import BOXES, CAMERA, _decode, _outputs
-
-    return _outputs(BOXES), _decode, CAMERA, BOXES
-
-
-def test_decode_scales_each_class_about_the_bottom_face_centre():
-    out, dec, camera, boxes = _head_maps()
-    out["heatmap"][:, [0, 1]] = out["heatmap"][:, [1, 0]]  # the three peaks as trucks (class 1)
-    raw = dec(out)
-    factors = np.ones((3, 3))
-    factors[1] = (1.1, 1.25, 0.8)
-    scaled = dec(out, size_scale=factors)
-    assert scaled.names == raw.names == ["Truck"] * 3
-    np.testing.assert_allclose(scaled.dims, raw.dims * (1.1, 1.25, 0.8), rtol=1e-12)
-    np.testing.assert_allclose(scaled.center3d[:, :2], raw.center3d[:, :2], atol=1e-9)  # where it stands: the same
-    np.testing.assert_allclose(scaled.center3d[:, 2], 0.8 * raw.dims[:, 2] / 2, rtol=1e-12)  # on the road, h' / 2 up
-    np.testing.assert_allclose(scaled.box3d[:, 3:6], scaled.dims)
-    np.testing.assert_allclose(scaled.centroid2d, camera.project(scaled.center3d), atol=1e-6)
-    np.testing.assert_allclose(scaled.vertex2d, raw.vertex2d)  # the regressed vertices are the network's
-    # another class's factors leave the cars alone; a matrix of the wrong shape is refused
-    other = np.ones((3, 3))
-    other[0] = 2.0
-    np.testing.assert_allclose(dec(out, size_scale=other).dims, raw.dims)
-    with pytest.raises(ValueError, match=r"size_scale must be \(3, 3\)"):
-        dec(out, size_scale=np.ones((2, 3)))
-
-
-def test_size_scale_matrix_from_the_config_mapping():
-    assert size_scale_matrix(None) is None
-    m = size_scale_matrix({"Bus": [1.0, 1.1, 1.2]})
-    np.testing.assert_allclose(m, [[1, 1, 1], [1, 1, 1], [1.0, 1.1, 1.2]])
-    with pytest.raises(ValueError, match="unknown class 'Van'"):
-        size_scale_matrix({"Van": [1, 1, 1]})
-    for bad in ([1.0, 0.0, 1.0], [1.0, float("nan"), 1.0], [1.0, 1.0]):
-        with pytest.raises(ValueError, match="three finite factors"):
-            size_scale_matrix({"Car": bad})
 
 
 def test_factors_worked_by_hand():
