@@ -139,9 +139,10 @@ def calibrate_checkpoint(checkpoint, input_path, reference, out, calib=None, sce
     state = load_checkpoint(checkpoint)  # all of it (optimiser state included): the copy is a whole checkpoint
     if "model" not in state or "config" not in state:
         raise ValueError(f"{checkpoint}: not a centerloc3d training checkpoint (no 'model' / 'config')")
+    reference_dims = reference_sizes(reference)  # a bad reference fails before the frames are run
     detected, frames = detected_sizes(checkpoint, input_path, calib=calib, scene=scene, ground=ground, progress=progress,
                                       score_threshold=score_threshold)
-    size_scale, table = size_factors(detected, reference_sizes(reference), min_count=min_count)
+    size_scale, table = size_factors(detected, reference_dims, min_count=min_count)
     record = {"frames": str(input_path), "n_frames": frames, "reference": str(reference), "min_count": int(min_count),
               "score_threshold": score_threshold,
               "size_scale": size_scale or None, "classes": table}
