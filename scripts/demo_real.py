@@ -143,14 +143,16 @@ def official_calibration() -> Path:
     return next(iter(sorted((REAL / "svld3d" / "Calib").glob("*.xml"))))
 
 
-def real_predictions(bindir: Path, checkpoint: Path, out: Path, raw_sizes: bool = False) -> None:
+def real_predictions(bindir: Path, checkpoint: Path, out: Path, *flags) -> None:
+    """``centerloc3d predict`` of ``checkpoint`` on every real frame of the camera into ``out`` (``flags``: more
+    options of predict, e.g. ``--raw-sizes``)."""
     calib = official_calibration()
     folder = OUT / "real_input"
     folder.mkdir(exist_ok=True)
     for f in real_frames():
         (folder / f.name).write_bytes(f.read_bytes())
     sh(bindir / "centerloc3d", "predict", "--checkpoint", checkpoint, "--calib", calib, folder, "--out", out,
-       "--score-threshold", PREDICT_THRESHOLD, "--quiet", *(["--raw-sizes"] if raw_sizes else []))
+       "--score-threshold", PREDICT_THRESHOLD, "--quiet", *flags)
 
 
 def unlabelled_input() -> Path:
@@ -462,27 +464,28 @@ def main(argv=None) -> int:
         resume = ["--resume"] if (round1 / "last.pt").exists() else []
         sh(bindir / "centerloc3d", "train", "--config", train_config("round1", real_source, args.cpu_bf16, args.override),
            "--out", round1, "--init-from", best, *resume)
-        rounds = {"round 0 (synthetic only)": (best, True), round1_name: (round1 / "best.pt", True)}
+        rounds = {"round0": ("round 0 (synthetic only)", best), "round1": (round1_name, round1 / "best.pt")}
     else:
-        rounds = {"round 0 (synthetic only)": (best, True)}
-    final_name, (final, _) = list(rounds.items())[-1]
-    if not args.raw_sizes:
+        rounds = {"round0": ("round 0 (synthetic only)", best)}
+    flags = {tag: ["--raw-sizes"] for tag in rounds}  # each round with the network's own sizes
+    if not args.raw_sizes:  # and the final model, calibrated in place, once more as it is
         print("== 5b. the final model's sizes calibrated to the camera's official labels (centerloc3d calibrate-sizes)",
               flush=True)
+        final_tag = list(rounds)[-1]
+        final_name, final = rounds[final_tag]
         calibrate_sizes(bindir, final)
-        rounds[f"{final_name} + sizes calibrated"] = (final, False)
+        rounds[f"{final_tag}_sizes"] = (f"{final_name} + sizes calibrated", final)
     print("== 6. predictions on the real frames; metrics on the labelled real frame and the synthetic test set",
           flush=True)
     results = {}
-    for i, (name, (ckpt, raw)) in enumerate(rounds.items()):
-        tag = f"round{i}" if raw else f"round{i - 1}_sizes"
-        raw_flag = ["--raw-sizes"] if raw else []
-        real_predictions(bindir, ckpt, OUT / f"predict_real_{tag}", raw_sizes=raw)
+    for tag, (name, ckpt) in rounds.items():
+        extra = flags.get(tag, [])
+        real_predictions(bindir, ckpt, OUT / f"predict_real_{tag}", *extra)
         sh(bindir / "centerloc3d", "eval", "--checkpoint", ckpt, "--data", OUT / "test", "--split", "all",
-           "--out", OUT / f"eval_synthetic_{tag}", "--quiet", *raw_flag)
+           "--out", OUT / f"eval_synthetic_{tag}", "--quiet", *extra)
         sh(bindir / "centerloc3d", "eval", "--checkpoint", ckpt, "--data", labelled_real_root(), "--split", "all",
            "--region", "120", "25", "--score-threshold", PREDICT_THRESHOLD, "--out", OUT / f"eval_real_{tag}", "--quiet",
-           *raw_flag)
+           *extra)
         synthetic = headline(f"{name}: held-out synthetic frames of A_real", OUT / f"eval_synthetic_{tag}" / "metrics.json")
         synthetic["operating_point"] = operating_point_line(OUT / f"eval_synthetic_{tag}" / "metrics.json")
         real = real_report(f"{name}: the labelled REAL frame (1 labelled car; unlabelled vehicles not scored)",

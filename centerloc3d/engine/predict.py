@@ -183,7 +183,7 @@ def video_source(path: Path, stride: int = 1, max_frames: int | None = None) -> 
 
 
 # --------------------------------------------------------------------------- cameras
-class _Cameras:
+class FrameCameras:
     """The camera of each frame: from a scene (one image size) or a calibration file (read per image size)."""
 
     def __init__(self, calib=None, scene=None, ground=None):
@@ -607,7 +607,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             raise ValueError(f"--onnx needs --runtime onnxruntime (got --runtime {runtime})")
         if not Path(onnx).is_file():
             raise FileNotFoundError(f"--onnx {onnx}: ONNX file not found")
-    cameras = _Cameras(calib, scene, ground)
+    cameras = FrameCameras(calib, scene, ground)
     source = open_input(input_path, int(stride), None if max_frames is None else int(max_frames))
     out = Path(out_dir)
     as_video = source.kind == "video" and video_out

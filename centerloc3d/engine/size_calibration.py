@@ -72,11 +72,11 @@ def detected_sizes(checkpoint, input_path, calib=None, scene=None, ground=None, 
     from tqdm import tqdm
 
     from .inference import Predictor
-    from .predict import _Cameras, open_input
+    from .predict import FrameCameras, open_input
 
     predictor = Predictor.from_checkpoint(checkpoint, operating_point=True, raw_sizes=True,
                                           score_threshold=score_threshold)
-    cameras = _Cameras(calib=calib, scene=scene, ground=ground)
+    cameras = FrameCameras(calib=calib, scene=scene, ground=ground)
     source = open_input(input_path)
     sizes: dict[str, list] = {}
     frames = 0
@@ -136,13 +136,12 @@ def calibrate_checkpoint(checkpoint, input_path, reference, out, calib=None, sce
     """
     from .checkpoint import load_checkpoint, save_checkpoint
 
-    state = load_checkpoint(checkpoint)  # all of it (optimiser state included): the copy is a whole checkpoint
-    if "model" not in state or "config" not in state:
-        raise ValueError(f"{checkpoint}: not a centerloc3d training checkpoint (no 'model' / 'config')")
     reference_dims = reference_sizes(reference)  # a bad reference fails before the frames are run
+    # (the Predictor refuses a file that is not a training checkpoint)
     detected, frames = detected_sizes(checkpoint, input_path, calib=calib, scene=scene, ground=ground, progress=progress,
                                       score_threshold=score_threshold)
     size_scale, table = size_factors(detected, reference_dims, min_count=min_count)
+    state = load_checkpoint(checkpoint)  # all of it (optimiser state included): the copy is a whole checkpoint
     record = {"frames": str(input_path), "n_frames": frames, "reference": str(reference), "min_count": int(min_count),
               "score_threshold": score_threshold,
               "size_scale": size_scale or None, "classes": table}

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from centerloc3d.cli import main
-from centerloc3d.engine.predict import _Cameras
+from centerloc3d.engine.predict import FrameCameras
 from centerloc3d.geometry import CameraModel
 from centerloc3d.io.kitti import write_calib, write_denorm
 
@@ -19,20 +19,20 @@ def files(tmp_path):
 
 def test_the_camera_of_a_kitti_calib_over_its_denorm_is_the_camera_it_was_written_from(files):
     calib, denorm = files
-    cam, name = _Cameras(calib=calib, ground=denorm).get((1280, 720), "frame")
+    cam, name = FrameCameras(calib=calib, ground=denorm).get((1280, 720), "frame")
     assert name == "calib" and cam.image_size == (1280, 720)
     pts = np.array([[0.0, 15.0, 0.0], [-4.0, 40.0, 1.5]])
     assert np.allclose(cam.project(pts), CAM.project(pts), atol=1e-6)
-    level, _ = _Cameras(calib=calib, ground=1.65).get((1280, 720), "frame")
+    level, _ = FrameCameras(calib=calib, ground=1.65).get((1280, 720), "frame")
     assert level.height == pytest.approx(1.65) and level.tilt == pytest.approx(0.0, abs=1e-12)
 
 
 def test_a_kitti_calib_needs_a_ground_plane_and_only_it_takes_one(files, tmp_path, capsys):
     calib, denorm = files
     with pytest.raises(ValueError, match="ground plane"):
-        _Cameras(calib=calib)
+        FrameCameras(calib=calib)
     with pytest.raises(ValueError, match="only a KITTI calib"):
-        _Cameras(calib=tmp_path / "x.xml", ground=denorm)
+        FrameCameras(calib=tmp_path / "x.xml", ground=denorm)
     args = ["predict", str(tmp_path), "--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path / "o")]
     assert main(args + ["--kitti-calib", str(calib)]) == 2
     assert "--kitti-calib needs --denorm or --camera-height" in capsys.readouterr().err
