@@ -1,7 +1,7 @@
 # Reference tool for monocular 3D vehicle localisation from roadside cameras.
 #   make setup   .venv with every dependency (idempotent, quick when nothing changed)
 #   make test    setup + the test suite
-#   make demo    setup + the main job (DEMO_ARGS="--cpu-bf16 false": float32 on any CPU; --help for more)
+#   make demo    setup + the main job, float32 on any CPU (DEMO_ARGS="--cpu-bf16 auto": bfloat16 where native; --help for more)
 #   make demo-real  setup + synthetic-to-real on scene A's real camera (needs ../shared/reference)
 SHELL := /bin/bash
 VENV := .venv

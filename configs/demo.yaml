@@ -3,8 +3,8 @@
 # 64 / 64; the narrow neck and heads make a float32 step about a quarter cheaper, which buys more epochs in
 # the same time). The demo scenes are rendered at 384x224; the network sees rows 48-224 of them (`crop`: the
 # rows above hold no labelled vehicle, the region ends lower) resized to 384x160, 29 % fewer pixels a step than
-# the whole frame. float32 on a CPU without native bfloat16 (`cpu_bf16: auto`: bfloat16 autocast only where the
-# CPU runs it natively), 6 epochs of the 1080 training frames (810 steps at batch 8), lr 1e-3 dropped x0.1
+# the whole frame. float32 on every CPU (`cpu_bf16: false`; `--cpu-bf16 auto` opts in to bfloat16 autocast where the
+# CPU runs it natively, a different model), 6 epochs of the 1080 training frames (810 steps at batch 8), lr 1e-3 dropped x0.1
 # after 5. The heatmap's truck and bus peaks weigh 8x and 3x a car's (`class_weights`; 4 % and 8 % of the
 # vehicles: unweighted, the truck channel never fires), and decoding keeps one class per peak (a truck that
 # also scores as a bus is one detection). The dimension loss is weighted 1.0 instead of the paper's 0.1: with
@@ -39,6 +39,6 @@ schedule:
   lr_schedule: step
   step_epochs: [5]
   early_stop_patience: 4
-  cpu_bf16: auto
+  cpu_bf16: false
 eval: {K: 64, score_threshold: 0.05, one_class_per_peak: true}
 log: {tensorboard: true, images: 2}

@@ -30,7 +30,7 @@ schedule:
   lr_schedule: step
   step_epochs: [3]
   early_stop_patience: 4
-  cpu_bf16: auto
+  cpu_bf16: false       # float32 on every CPU (the budget's precision); auto / true opt in to bfloat16
 # predict_threshold: the operating point `centerloc3d predict` uses by default (0.2, chosen on our three real
 # frames with hand-drawn boxes: at 0.3-0.4 it misses real cars that score 0.2-0.3, below 0.1 false positives rise;
 # README, "Synthetic-to-real"); score_threshold stays low for AP

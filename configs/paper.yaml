@@ -29,5 +29,5 @@ schedule:
   plateau_patience: 3
   plateau_factor: 0.1
   early_stop_patience: 7
-  cpu_bf16: auto        # CPU training: bfloat16 autocast where the CPU runs it natively (AVX512-BF16 / AMX), else float32
+  cpu_bf16: false       # CPU training in float32 everywhere; auto: bfloat16 autocast where the CPU runs it natively (AVX512-BF16 / AMX)
 eval: {K: 100, score_threshold: 0.1}

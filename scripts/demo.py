@@ -173,7 +173,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(OUT), help="output folder (default: runs/demo); its data is reused")
     ap.add_argument("--skip-info", action="store_true", help="do not print `centerloc3d info` first")
     ap.add_argument("--cpu-bf16", choices=("auto", "true", "false"), default=None,
-                    help="replace the config's schedule.cpu_bf16 (e.g. false: float32 on any CPU)")
+                    help="replace the config's schedule.cpu_bf16 (false, the config's: float32 on any CPU; auto: bfloat16 where native)")
     ap.add_argument("--traffic", type=json.loads, default=None, metavar="JSON",
                     help='keys replacing those of the demo scenes\' traffic section, e.g. \'{"style": "box"}\'')
     ap.add_argument("--train-traffic", type=json.loads, default=TRAIN_TRAFFIC, metavar="JSON",

@@ -388,7 +388,7 @@ def main(argv=None) -> int:
     ap.add_argument("--raw-sizes", action="store_true",
                     help="leave the final model's sizes as the network decodes them (no 'centerloc3d calibrate-sizes')")
     ap.add_argument("--cpu-bf16", choices=("auto", "true", "false"), default=None,
-                    help="replace the config's schedule.cpu_bf16 (false: float32 on any CPU)")
+                    help="replace the config's schedule.cpu_bf16 (false, the config's: float32 on any CPU; auto: bfloat16 where native)")
     ap.add_argument("--override", type=json.loads, default=None, metavar="JSON",
                     help='keys merged into configs/demo_real.yaml, e.g. \'{"data": {"input_size": [960, 480]}}\'')
     ap.add_argument("--scene-override", type=json.loads, default=None, metavar="JSON",

@@ -95,12 +95,12 @@ class ScheduleSection:
         "(engine/weight_average.py; e.g. 0.99: about the last 100 steps); None: the trained weights")))
     max_nonfinite_steps: int = field(default=10, metadata=spec(ge=1, doc="stop after this many non-finite losses in a row"))
     amp: bool = field(default=True, metadata=spec(doc="automatic mixed precision (float16) when CUDA is present"))
-    cpu_bf16: bool | str = field(default="auto", metadata=spec(
+    cpu_bf16: bool | str = field(default=False, metadata=spec(
         choices=("auto",),
-        doc="bfloat16 autocast when training on the CPU (the losses are computed in float32): auto (on where the "
-            "CPU runs bfloat16 natively, AVX512-BF16 / AMX-BF16 / ARM BF16, float32 elsewhere; see "
-            "engine/precision.py), true or false (forced); a demo step is about 2.5x faster on such a CPU, "
-            "slower than float32 where bfloat16 is emulated"))
+        doc="bfloat16 autocast when training on the CPU (the losses are computed in float32): false (the default: "
+            "float32, the same numerics on every CPU), true (forced) or auto (opt-in: on where the CPU runs "
+            "bfloat16 natively, AVX512-BF16 / AMX-BF16 / ARM BF16, float32 elsewhere; see engine/precision.py); "
+            "a demo step is about 2-2.5x faster on such a CPU, 4-18x slower where bfloat16 is emulated"))
     channels_last: bool = True
 
     def check(self):

@@ -1,10 +1,13 @@
 """The precision training runs in: bfloat16 autocast on the CPU only where the CPU runs it natively.
 
-``schedule.cpu_bf16`` is ``auto`` (the default), ``true`` or ``false``.
-``auto`` turns bfloat16 autocast on when :func:`cpu_bf16_native` says the
-CPU has bfloat16 arithmetic in hardware, and trains in float32 elsewhere:
-on a CPU without it oneDNN still accepts bfloat16 but converts to float32
-around every kernel, and a step is slower than in float32.
+``schedule.cpu_bf16`` is ``false`` (the default), ``true`` or ``auto``.
+The default trains in float32 on every CPU, so one config trains the same
+model wherever it runs (no default depends on the CPU's features).
+``auto``, opt-in, turns bfloat16 autocast on when :func:`cpu_bf16_native`
+says the CPU has bfloat16 arithmetic in hardware, and trains in float32
+elsewhere: on a CPU without it oneDNN still accepts bfloat16 but converts
+to float32 around every kernel, and a step is slower than in float32
+(4x on AVX512 CPUs, 18x on an AVX2-only one of this project's machines).
 
 The rule of :func:`cpu_bf16_native` (what torch reports, no timing):
 

@@ -183,7 +183,7 @@ class Trainer:
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
         self.scheduler = self._build_scheduler()
         cuda = self.device.type == "cuda"
-        # CUDA: schedule.amp; CPU: schedule.cpu_bf16 (auto: bfloat16 where the CPU runs it natively). run() prints
+        # CUDA: schedule.amp; CPU: schedule.cpu_bf16 (default false: float32; auto: bfloat16 where native). run() prints
         # and logs the choice and its reason.
         self.precision = training_precision(s, self.device.type)
         if self.world > 1 and not cuda:  # every rank alike: bfloat16 only if every rank's choice is bfloat16

@@ -35,7 +35,7 @@ def test_the_machine_report_is_json_with_native_bf16_cuda_and_working_egl_and_os
     assert "train_precision" not in report
 
 
-@pytest.mark.parametrize("setting", ["", ", cpu_bf16: false"], ids=["auto", "false"])
+@pytest.mark.parametrize("setting", [", cpu_bf16: auto", ""], ids=["auto", "default"])
 def test_a_config_gets_its_precision_and_a_measured_duration(data, tmp_path, setting, train_config_text):
     config = tmp_path / "tiny.yaml"
     config.write_text(train_config_text(data, epochs=3, schedule=setting))  # 1 frozen + 2 trained epochs, 2 steps
@@ -45,7 +45,7 @@ def test_a_config_gets_its_precision_and_a_measured_duration(data, tmp_path, set
     if torch.cuda.is_available():
         expected = "float16"
     else:
-        expected = "bfloat16" if resolve_cpu_bf16("auto" if not setting else False, "cpu")[0] else "float32"
+        expected = "bfloat16" if resolve_cpu_bf16("auto" if setting else False, "cpu")[0] else "float32"
     assert report["train_precision"] == expected and "egl" not in report
     assert report["seconds_per_step"] > 0 and math.isfinite(report["seconds_per_step"])
     e = report["estimate"]

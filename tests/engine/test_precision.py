@@ -35,8 +35,10 @@ def test_resolve_forces_true_and_false_and_auto_follows_the_cpu():
         resolve_cpu_bf16("yes", "cpu")
 
 
-def test_the_default_is_auto_and_yaml_booleans_force(make_config):
-    assert load_train_config(make_config()).schedule.cpu_bf16 == "auto"
+def test_the_default_is_float32_and_yaml_booleans_force(make_config):
+    # no default depends on the CPU: float32 unless a config opts in
+    assert load_train_config(make_config()).schedule.cpu_bf16 is False
+    assert resolve_cpu_bf16(load_train_config(make_config()).schedule.cpu_bf16, "cpu")[0] is False
     for text, value in (("true", True), ("false", False), ("auto", "auto")):
         assert load_train_config(make_config(schedule=f", cpu_bf16: {text}")).schedule.cpu_bf16 == value
 
@@ -66,7 +68,7 @@ def first_loss(run: Path) -> float:
 @pytest.mark.skipif(torch.cuda.is_available(), reason="CPU precision")
 def test_auto_trains_as_the_forced_setting_it_resolves_to_and_logs_it_first(make_config, tmp_path, capsys):
     native = cpu_bf16_native()
-    train(load_train_config(make_config(epochs=1)), tmp_path / "auto", progress=False)
+    train(load_train_config(make_config(epochs=1, schedule=", cpu_bf16: auto")), tmp_path / "auto", progress=False)
     printed = capsys.readouterr().out
     forced = "true" if native else "false"
     other = "false" if native else "true"
@@ -82,3 +84,9 @@ def test_auto_trains_as_the_forced_setting_it_resolves_to_and_logs_it_first(make
                           "cpu_capability": torch.backends.cpu.get_cpu_capability(), "device": "cpu"}
     assert all("precision" not in r for r in records[1:]) and any("loss" in r for r in records[1:])
     assert f"precision: {precision} (" in printed and "schedule.cpu_bf16: auto" in printed
+
+
+@pytest.mark.parametrize("name", ["demo.yaml", "demo_real.yaml", "paper.yaml"])
+def test_the_shipped_configs_train_in_float32_on_every_cpu(name):
+    config = Path(__file__).resolve().parents[2] / "configs" / name
+    assert load_train_config(config).schedule.cpu_bf16 is False, config

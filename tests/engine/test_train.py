@@ -155,7 +155,7 @@ def test_step_schedule_drops_the_lr_after_the_listed_epochs(make_config, tmp_pat
 def test_cpu_bf16_autocast_changes_the_arithmetic_but_not_the_loss(make_config, tmp_path):
     # the first step's loss is computed before any update, from the same initial weights and batch
     first = {}
-    for name, extra in (("fp32", ", cpu_bf16: false"), ("bf16", ", cpu_bf16: true")):  # forced: the default is auto
+    for name, extra in (("fp32", ", cpu_bf16: false"), ("bf16", ", cpu_bf16: true")):  # both forced (the default is false)
         train(load_train_config(make_config(epochs=1, schedule=extra)), tmp_path / name, progress=False)
         first[name] = step_losses(tmp_path / name)[(0, 0)]
     assert first["bf16"] != first["fp32"], "bfloat16 autocast was not applied"
