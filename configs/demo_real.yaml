@@ -23,7 +23,7 @@ loss:
   class_weights: [1.0, 8.0, 3.0]  # Car, Truck, Bus
 augment: {enabled: true, color_jitter: 0.3, hue: 5, flip: 0.0, perspective: 0.0}
 schedule:
-  epochs: 4  # 3 before: on the val split AP3D@0.5 0.411 -> 0.480 (bfloat16 runs/dr-scale vs runs/dr-e4, README)
+  epochs: 4  # 3 before: on the val split AP3D@0.5 0.411 -> 0.480 (bfloat16 runs/dr-scale vs runs/dr-e4, docs/synthetic_to_real.md)
   frozen_epochs: 0
   batch_size: 8
   lr: 1.0e-3
@@ -33,6 +33,6 @@ schedule:
   cpu_bf16: false       # float32 on every CPU (the budget's precision); auto / true opt in to bfloat16
 # predict_threshold: the operating point `centerloc3d predict` uses by default (0.2, chosen on our three real
 # frames with hand-drawn boxes: at 0.3-0.4 it misses real cars that score 0.2-0.3, below 0.1 false positives rise;
-# README, "Synthetic-to-real"); score_threshold stays low for AP
+# docs/synthetic_to_real.md, "Read again"); score_threshold stays low for AP
 eval: {K: 64, score_threshold: 0.05, one_class_per_peak: true, predict_threshold: 0.2}
 log: {tensorboard: true, images: 2}

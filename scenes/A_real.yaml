@@ -36,7 +36,7 @@
 #   one (6 cars), 0.89 of the near ones; the official labels of the far side (DATA2021_val_excerpt.txt) are 0.78
 #   of the prior's mean length. Part of the near 0.90 is the lift's own shrink (a box fitted to the silhouette of a
 #   generated car is 0.89-0.98 of its tight box, scripts/lift_bias.py). The carriageways draw their vehicles at
-#   size_scale 0.9 (near) and 0.8 (far), the measured medians: chosen on our three real frames (README,
+#   size_scale 0.9 (near) and 0.8 (far), the measured medians: chosen on our three real frames (docs/synthetic_to_real.md,
 #   "Smaller cars in the view"; two seeds each against 0.85 on the far side only: 12 and 12 of 16 real cars within
 #   120 m at 3D IoU >= 0.5 against the lifted hand boxes, against 8 and 9, and the official car matched in both).
 # Road mask: BrnoCompSpeed's video_mask (real_frames_sceneA/brno_session0_center_video_mask.png) is its speed
@@ -69,7 +69,7 @@ road:
 # size_jitter: each vehicle's size times U(0.85, 1.15), so that a car's size in the image does not tell where it stands
 # (without it a model trained here placed cars drawn 0.9x smaller 0.37 m too near, 1.1x larger 0.24 m too far:
 # scripts/size_position_bias.py; on our three real frames its cars sat a median 0.5-0.6 m too near); chosen on those
-# three frames, bfloat16 round 0, two training seeds each (README, "Where a car stands, read off its size")
+# three frames, bfloat16 round 0, two training seeds each (docs/synthetic_to_real.md, "Where a car stands, read off its size")
 traffic: {vehicles: [6, 16], congestion: [0.0, 0.4], style: detailed, lateral_std: 0.15, size_jitter: 0.15}
 # overcast: light mostly from the sky (roofs, bonnets and windscreens brighter than the sides), a soft dark
 # contact shadow under every vehicle, no sun shadows; the plate already carries the real camera's noise

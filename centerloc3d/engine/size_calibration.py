@@ -3,7 +3,7 @@
 A model trained on synthetic frames reads a vehicle's size off its look. On the
 real frames of a camera that look can differ from the synthetic one in a way
 that biases every size the same way (on scene A's real view the cars come out
-about 0.9 of the official labels' mean size: README, "Sizes calibrated to the
+about 0.9 of the official labels' mean size: docs/synthetic_to_real.md, "Sizes calibrated to the
 camera"), and a box 0.9 of another's size in every dimension overlaps it by 3D
 IoU 0.73 at best. This is the *output transformation* of cross-domain 3D
 detection (Wang et al., "Train in Germany, Test in the USA: Making 3D Object
