@@ -22,15 +22,26 @@ get = libc.syscall(SYS_arch_prctl, ARCH_GET_XCOMP_PERM, ctypes.byref(perm))
 print(req, err, get, perm.value, libc.syscall(SYS_getpid) == os.getpid(), os.environ.get("ONEDNN_MAX_CPU_ISA"))
 """
 
-BF16_CONV = """
-import torch
-x = torch.randn(2, 32, 20, 20).bfloat16()
-torch.nn.Conv2d(32, 32, 3).bfloat16()(x)
+CONV = """
+import sys, torch
+dtype = torch.bfloat16 if sys.argv[1] == "bf16" else torch.float32
+x = torch.randn(2, 32, 20, 20).to(dtype)
+torch.nn.Conv2d(32, 32, 3).to(dtype)(x)
 """
 
 
-def _run(code: str, wrapped: bool, **env) -> str:
-    cmd = [sys.executable, "-c", code]
+def _onednn_bf16() -> bool:
+    """Whether oneDNN runs bfloat16 on this CPU at all (an AVX2-only CPU: no, torch's own kernels do)."""
+    import torch
+
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except Exception:
+        return False
+
+
+def _run(code: str, wrapped: bool, *args: str, **env) -> str:
+    cmd = [sys.executable, "-c", code, *args]
     if wrapped:
         cmd = [str(WRAPPER), *cmd]
     res = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, **env}, timeout=300)
@@ -46,8 +57,12 @@ def test_the_amx_permission_is_refused_and_other_system_calls_pass(tmp_path):
 
 
 def test_onednn_takes_no_amx_kernel(tmp_path):
+    # a bfloat16 convolution where oneDNN runs bfloat16 (AVX512 / AMX CPUs), else a float32 one (oneDNN runs that on
+    # any x86-64 CPU; AVX2-only CPUs leave bfloat16 to torch's own kernels, and oneDNN would print nothing)
+    dtype = "bf16" if _onednn_bf16() else "fp32"
+
     def kernels(wrapped: bool) -> list[str]:
-        text = _run(BF16_CONV, wrapped, ONEDNN_VERBOSE="1", TMPDIR=str(tmp_path))
+        text = _run(CONV, wrapped, dtype, ONEDNN_VERBOSE="1", TMPDIR=str(tmp_path))
         return [line for line in text.splitlines() if line.startswith("onednn_verbose") and ",exec," in line]
 
     wrapped = kernels(True)
