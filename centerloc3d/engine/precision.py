@@ -113,7 +113,7 @@ def resolve_cpu_bf16(setting, device_type: str = "cpu") -> tuple[bool, str]:
     if setting is True:
         return True, f"schedule.cpu_bf16: true (forced; {have}{'' if features else ': emulated, slower than float32'})"
     if setting is False:
-        return False, f"schedule.cpu_bf16: false (forced; {have})"
+        return False, f"schedule.cpu_bf16: false (float32 on every CPU; {have})"
     if features:
         return True, f"schedule.cpu_bf16: auto and {have}"
     return False, f"schedule.cpu_bf16: auto and {have}"

@@ -27,7 +27,7 @@ def test_native_bf16_is_what_the_kernel_reports():
 
 def test_resolve_forces_true_and_false_and_auto_follows_the_cpu():
     assert resolve_cpu_bf16(True, "cpu")[0] is True and "forced" in resolve_cpu_bf16(True, "cpu")[1]
-    assert resolve_cpu_bf16(False, "cpu")[0] is False and "forced" in resolve_cpu_bf16(False, "cpu")[1]
+    assert resolve_cpu_bf16(False, "cpu")[0] is False and "float32 on every CPU" in resolve_cpu_bf16(False, "cpu")[1]
     on, reason = resolve_cpu_bf16("auto", "cpu")
     assert on is cpu_bf16_native() and "auto" in reason
     assert resolve_cpu_bf16(True, "cuda")[0] is False  # CUDA follows schedule.amp
