@@ -1,4 +1,4 @@
-"""The precision training runs in: bfloat16 autocast on the CPU only where the CPU runs it natively.
+"""The precision training runs in on the CPU: float32 by default, bfloat16 autocast opt-in (forced, or where native).
 
 ``schedule.cpu_bf16`` is ``false`` (the default), ``true`` or ``auto``.
 The default trains in float32 on every CPU, so one config trains the same

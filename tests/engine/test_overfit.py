@@ -16,7 +16,7 @@ def test_loss_falls_by_more_than_90_percent(engine_data):
     criterion = CenterLoc3DLoss()
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     losses = []
-    for _ in range(100):  # 60 steps left it at 0.103 of the start on an AVX2-only CPU (0.09 elsewhere): a margin
+    for _ in range(100):  # 60 steps left it at 0.103 of the start on an AVX2-only CPU: a margin
         loss, _ = criterion(model(images), targets)
         opt.zero_grad()
         loss.backward()
