@@ -67,14 +67,19 @@ def _cpuinfo_flags() -> set[str]:
     return set((cpuinfo_value("flags", "features") or "").split())
 
 
+def onednn_bf16() -> bool:
+    """Whether oneDNN runs bfloat16 on this CPU at all, natively or emulated (AVX512 CPUs: yes; AVX2-only CPUs: no,
+    torch's own kernels do). Not the rule of :func:`cpu_bf16_native` on its own (see the module)."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except Exception:
+        return False
+
+
 @functools.lru_cache(maxsize=1)
 def bf16_features() -> tuple[str, ...]:
     """The hardware bfloat16 features found (empty: none, bfloat16 would be emulated). Cached."""
-    try:
-        mkldnn_bf16 = bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
-    except Exception:
-        mkldnn_bf16 = False
-    if not mkldnn_bf16:
+    if not onednn_bf16():
         return ()
     machine = platform.machine().lower()
     if machine in ("x86_64", "amd64", "i686", "x86"):

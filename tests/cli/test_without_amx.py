@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from centerloc3d.engine.precision import onednn_bf16
+
 ROOT = Path(__file__).resolve().parents[2]
 WRAPPER = ROOT / "scripts" / "without_amx.sh"
 
@@ -30,16 +32,6 @@ torch.nn.Conv2d(32, 32, 3).to(dtype)(x)
 """
 
 
-def _onednn_bf16() -> bool:
-    """Whether oneDNN runs bfloat16 on this CPU at all (an AVX2-only CPU: no, torch's own kernels do)."""
-    import torch
-
-    try:
-        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
-    except Exception:
-        return False
-
-
 def _run(code: str, wrapped: bool, *args: str, **env) -> str:
     cmd = [sys.executable, "-c", code, *args]
     if wrapped:
@@ -59,7 +51,7 @@ def test_the_amx_permission_is_refused_and_other_system_calls_pass(tmp_path):
 def test_onednn_takes_no_amx_kernel(tmp_path):
     # a bfloat16 convolution where oneDNN runs bfloat16 (AVX512 / AMX CPUs), else a float32 one (oneDNN runs that on
     # any x86-64 CPU; AVX2-only CPUs leave bfloat16 to torch's own kernels, and oneDNN would print nothing)
-    dtype = "bf16" if _onednn_bf16() else "fp32"
+    dtype = "bf16" if onednn_bf16() else "fp32"
 
     def kernels(wrapped: bool) -> list[str]:
         text = _run(CONV, wrapped, dtype, ONEDNN_VERBOSE="1", TMPDIR=str(tmp_path))

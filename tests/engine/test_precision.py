@@ -37,8 +37,8 @@ def test_resolve_forces_true_and_false_and_auto_follows_the_cpu():
 
 def test_the_default_is_float32_and_yaml_booleans_force(make_config):
     # no default depends on the CPU: float32 unless a config opts in
-    assert load_train_config(make_config()).schedule.cpu_bf16 is False
-    assert resolve_cpu_bf16(load_train_config(make_config()).schedule.cpu_bf16, "cpu")[0] is False
+    default = load_train_config(make_config()).schedule.cpu_bf16
+    assert default is False and resolve_cpu_bf16(default, "cpu")[0] is False
     for text, value in (("true", True), ("false", False), ("auto", "auto")):
         assert load_train_config(make_config(schedule=f", cpu_bf16: {text}")).schedule.cpu_bf16 == value
 

@@ -323,10 +323,10 @@ def test_predict_keeps_the_checkpoints_operating_point_and_eval_its_score_thresh
     low = Predictor.from_checkpoint(trained.ckpt, K=64)  # the K of the predict runs below
     scores = np.sort(np.concatenate([d.score for d in (low([cv2.imread(str(p))[..., ::-1]], [trained.camera.P])[0]
                                                          for p in trained.images)]))
-    # between the median score of the low-threshold detections and the next one below it, so that no detection sits
-    # on the threshold (the predict process's float32 scores may differ from these in the last bits)
-    m = len(scores) // 2 + int(np.argmax(np.diff(scores[len(scores) // 2 - 1:]) > 0))
-    operating = float((scores[m - 1] + scores[m]) / 2)
+    # halfway between a score near the median of the low-threshold detections and the next higher one, so that no
+    # detection sits on the threshold (the predict process's float32 scores may differ from these in the last bits)
+    below = scores[len(scores) // 2 - 1]
+    operating = float((below + scores[scores > below].min()) / 2)
     state["config"]["eval"] = {**state["config"].get("eval", {}), "predict_threshold": operating}
     ckpt = tmp_path / "operating.pt"
     save_checkpoint(ckpt, state)
