@@ -21,6 +21,9 @@ model:
 loss:
   weights: {size: 1.0}
   class_weights: [1.0, 8.0, 3.0]  # Car, Truck, Bus
+  # a peak of visibility v weighs 1 + 3 (1 - v): on the val split AP3D@0.5 0.450 -> 0.501, cars within 120 m found
+  # at 3D IoU 0.5 78 % -> 78 % (round 0, float32, seed 0; docs/synthetic_to_real.md, "Hidden vehicles weighted")
+  occlusion_weight: 3.0
 augment: {enabled: true, color_jitter: 0.3, hue: 5, flip: 0.0, perspective: 0.0}
 schedule:
   epochs: 4  # 3 before: on the val split AP3D@0.5 0.411 -> 0.480 (bfloat16 runs/dr-scale vs runs/dr-e4, docs/synthetic_to_real.md)

@@ -33,6 +33,8 @@ class Sample:
         vertex3d: ``(N, 8, 3)`` metres, or None (flat lists carry no 3D).
         center3d: ``(N, 3)`` metres (box centres), or None.
         image_id: identifier (file stem).
+        visibility: ``(N,)`` the fraction of each object's pixels not hidden (the generator's ``visibility``
+            tag, in [0, 1]), or None where a label lacks it (real labels, pseudo-labels).
     """
 
     image: np.ndarray
@@ -46,6 +48,7 @@ class Sample:
     vertex3d: np.ndarray | None
     center3d: np.ndarray | None
     image_id: str = ""
+    visibility: np.ndarray | None = None
 
     @property
     def size(self) -> tuple[int, int]:
@@ -65,7 +68,7 @@ class Sample:
         pick = lambda a: None if a is None else a[keep]
         return replace(self, cls=self.cls[keep], vertex2d=self.vertex2d[keep], centroid2d=self.centroid2d[keep],
                        dims=self.dims[keep], perspective=self.perspective[keep], vertex3d=pick(self.vertex3d),
-                       center3d=pick(self.center3d))
+                       center3d=pick(self.center3d), visibility=pick(self.visibility))
 
 
 def sample_from_labels(image: np.ndarray, P: np.ndarray, objects: list[ObjectLabel], image_id: str = "",
@@ -98,4 +101,21 @@ def sample_from_labels(image: np.ndarray, P: np.ndarray, objects: list[ObjectLab
         centroid2d = projected_center(P, vertex3d)
     return Sample(image=image, P=np.asarray(P, dtype=np.float64), A=np.eye(3), cls=cls, vertex2d=vertex2d,
                   centroid2d=centroid2d, dims=dims, perspective=persp, vertex3d=vertex3d, center3d=center3d,
-                  image_id=image_id)
+                  image_id=image_id, visibility=_visibility(objects, image_id))
+
+
+def _visibility(objects: list[ObjectLabel], image_id: str) -> np.ndarray | None:
+    """``(N,)`` the objects' ``visibility`` tags, or None unless every object has one."""
+    if not objects or any("visibility" not in o.extra for o in objects):
+        return None
+    values = []
+    for i, o in enumerate(objects):
+        try:
+            v = float(o.extra["visibility"])
+        except ValueError:
+            v = float("nan")
+        if not 0.0 <= v <= 1.0:
+            raise ValueError(f"{image_id or 'sample'}: object {i}: field 'visibility' must be a number in [0, 1], "
+                             f"got {o.extra['visibility']!r}")
+        values.append(v)
+    return np.array(values, dtype=np.float64)

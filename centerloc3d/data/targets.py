@@ -11,7 +11,9 @@ Per image, for up to ``max_objects`` vehicles:
 - ``base_point (K, 2)`` input pixels (vertex 1) and ``perspective (K,)`` signs, for the reprojection loss;
 - ``base (K, 2)``: the projection of the bottom face's centre minus the centroid, in cells (the optional
   ``base`` head's target): the crossing of the projected bottom face's diagonals, exact under perspective
-  (a projective map keeps the crossing of a rectangle's diagonals, its centre).
+  (a projective map keeps the crossing of a rectangle's diagonals, its centre);
+- ``visibility (K,)``: the fraction of the object's pixels not hidden (the label's ``visibility``; 1 where the
+  labels carry none), for the loss's ``occlusion_weight``.
 
 Gaussian radius. CenterNet's ``gaussian_radius`` is meant to give the
 largest centre displacement ``r`` for which a box of the object's size still
@@ -88,6 +90,7 @@ def encode_targets(sample: Sample, num_classes: int = 3, max_objects: int = 128,
         "base_point": np.zeros((max_objects, 2), dtype=np.float32),
         "perspective": np.ones(max_objects, dtype=np.float32),
         "base": np.zeros((max_objects, 2), dtype=np.float32),
+        "visibility": np.ones(max_objects, dtype=np.float32),
     }
     c = sample.centroid2d / STRIDE
     cells = np.floor(c).astype(np.int64)
@@ -110,5 +113,7 @@ def encode_targets(sample: Sample, num_classes: int = 3, max_objects: int = 128,
         t["base_point"][k] = sample.vertex2d[i, 1]
         t["perspective"][k] = sample.perspective[i]
         t["base"][k] = base[i]
+        if sample.visibility is not None:
+            t["visibility"][k] = sample.visibility[i]
         k += 1
     return t

@@ -61,11 +61,15 @@ class CenterLoc3DLoss(nn.Module):
         focal_alpha, focal_beta: focal loss exponents.
         class_weights: per-class weights of the heatmap's peaks (one per class, default all 1; see
             :func:`focal_loss`): >1 for a rare class so that its channel learns to fire.
+        occlusion_weight: ``g`` >= 0 (default 0, the paper's loss): each object's heatmap peak weighs
+            ``1 + g (1 - visibility)`` (``targets["visibility"] (B,K)``, the fraction of its pixels not hidden;
+            1 where labels carry none; where two objects share a cell, the larger weight), so that a car half
+            hidden behind another is not given up. Not the paper's.
     """
 
     def __init__(self, *, weights: Mapping[str, float] | None = None, official: bool = False,
                  l1_normalization: str = "object", focal_alpha: float = 2.0, focal_beta: float = 4.0,
-                 class_weights=None):
+                 class_weights=None, occlusion_weight: float = 0.0):
         super().__init__()
         unknown = sorted(set(weights or {}) - set(LOSS_NAMES) - set(EXTRA_WEIGHTS))
         if unknown:
@@ -84,13 +88,22 @@ class CenterLoc3DLoss(nn.Module):
             if not class_weights or any(not (v > 0 and v < float("inf")) for v in class_weights):
                 raise ValueError(f"CenterLoc3DLoss: class_weights must be positive and finite, got {class_weights}")
         self.class_weights = class_weights
+        try:
+            occlusion_weight = float(occlusion_weight)
+        except (TypeError, ValueError):
+            raise ValueError(f"CenterLoc3DLoss: occlusion_weight must be a number, got {occlusion_weight!r}") from None
+        if not 0.0 <= occlusion_weight < float("inf"):
+            raise ValueError(f"CenterLoc3DLoss: occlusion_weight must be >= 0 and finite, got {occlusion_weight}")
+        self.occlusion_weight = occlusion_weight
 
     @classmethod
     def from_config(cls, cfg: Mapping | None) -> "CenterLoc3DLoss":
         """Build from the YAML ``loss`` section: keys ``weights`` (mapping), ``official``,
-        ``l1_normalization``, ``focal_alpha``, ``focal_beta``, ``class_weights``. Unknown keys raise ``ValueError``."""
+        ``l1_normalization``, ``focal_alpha``, ``focal_beta``, ``class_weights``, ``occlusion_weight``. Unknown keys
+        raise ``ValueError``."""
         cfg = dict(cfg or {})
-        allowed = ("weights", "official", "l1_normalization", "focal_alpha", "focal_beta", "class_weights")
+        allowed = ("weights", "official", "l1_normalization", "focal_alpha", "focal_beta", "class_weights",
+                   "occlusion_weight")
         for key in cfg:
             if key not in allowed:
                 raise ValueError(f"loss config: unknown key '{key}' (expected: {', '.join(allowed)})")
@@ -100,7 +113,21 @@ class CenterLoc3DLoss(nn.Module):
 
     def extra_repr(self) -> str:
         return (f"weights={self.weights}, official={self.official}, l1_normalization={self.l1_normalization!r}, "
-                f"class_weights={self.class_weights}")
+                f"class_weights={self.class_weights}, occlusion_weight={self.occlusion_weight}")
+
+    def peak_weights(self, heat: torch.Tensor, targets: Mapping) -> torch.Tensor:
+        """``(B, C, h, w)``: ``1 + occlusion_weight (1 - visibility)`` at each object's peak cell (the larger where
+        two share one), 1 elsewhere."""
+        if "visibility" not in targets:
+            raise ValueError("CenterLoc3DLoss: occlusion_weight needs targets['visibility'] (B, K) "
+                             "(centerloc3d.data.encode_targets writes it)")
+        b, c, h, w = heat.shape
+        mask = targets["mask"].to(torch.float32)
+        weight = 1.0 + self.occlusion_weight * (1.0 - targets["visibility"].to(torch.float32).clamp(0.0, 1.0))
+        cell = targets["cls"].long() * (h * w) + targets["ind"].long()                 # (B, K) in C * h * w
+        out = torch.ones(b, c * h * w, dtype=torch.float32, device=heat.device)
+        out.scatter_reduce_(1, cell, torch.where(mask > 0, weight, torch.ones_like(weight)), reduce="amax")
+        return out.reshape(b, c, h, w)
 
     def forward(self, outputs: Mapping[str, torch.Tensor], targets: Mapping) -> tuple[torch.Tensor, dict]:
         """Returns ``(total, {name: detached scalar for each term and 'total'})``."""
@@ -110,8 +137,9 @@ class CenterLoc3DLoss(nn.Module):
         mask = targets["mask"].to(heat.dtype)
         k = ind.shape[1]
         norm = self.l1_normalization
+        peaks = self.peak_weights(heat, targets) if self.occlusion_weight > 0 else None
         losses = {"heatmap": focal_loss(heat, targets["heatmap"], self.focal_alpha, self.focal_beta,
-                                        class_weights=self.class_weights)}
+                                        class_weights=self.class_weights, peak_weights=peaks)}
 
         offset = gather_feature(outputs["offset"], ind)
         vertex = gather_feature(outputs["vertex"], ind)

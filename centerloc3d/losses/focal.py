@@ -5,7 +5,7 @@ import torch
 
 
 def focal_loss(pred: torch.Tensor, gt: torch.Tensor, alpha: float = 2.0, beta: float = 4.0,
-               eps: float = 1e-6, class_weights=None) -> torch.Tensor:
+               eps: float = 1e-6, class_weights=None, peak_weights: torch.Tensor | None = None) -> torch.Tensor:
     """Penalty-reduced pixel-wise focal loss (CornerNet eq. 1, CenterNet, paper section 3.3).
 
     With ``p`` the predicted probability and ``y`` the Gaussian-splatted target::
@@ -26,6 +26,7 @@ def focal_loss(pred: torch.Tensor, gt: torch.Tensor, alpha: float = 2.0, beta: f
         beta: exponent of the penalty reduction around the peaks (4 in the paper).
         eps: clamp for the probabilities.
         class_weights: ``(C,)`` weights of the positive term per class, or None (all 1).
+        peak_weights: ``(B, C, h, w)`` weights of the positive term per cell (read at the peaks only), or None (all 1).
 
     Returns:
         Scalar tensor.
@@ -44,6 +45,11 @@ def focal_loss(pred: torch.Tensor, gt: torch.Tensor, alpha: float = 2.0, beta: f
         if w.shape != (p.shape[1],):
             raise ValueError(f"focal_loss: class_weights needs one weight per class ({p.shape[1]}), got shape {tuple(w.shape)}")
         pos_loss = pos_loss * w[None, :, None, None]
+    if peak_weights is not None:
+        if peak_weights.shape != p.shape:
+            raise ValueError(f"focal_loss: peak_weights must have the heatmap's shape {tuple(p.shape)}, "
+                             f"got {tuple(peak_weights.shape)}")
+        pos_loss = pos_loss * peak_weights.to(p.dtype)
     neg_loss = torch.log(1.0 - p) * torch.pow(p, alpha) * torch.pow(1.0 - gt, beta) * neg
     num_pos = pos.sum().clamp_min(1.0)
     return -(pos_loss.sum() + neg_loss.sum()) / num_pos

@@ -162,3 +162,33 @@ def test_class_weights_reach_the_heatmap_term_only():
     for bad in ([1.0, 0.0, 2.0], "heavy", []):
         with pytest.raises(ValueError, match="class_weights"):
             CenterLoc3DLoss.from_config({"class_weights": bad})
+
+
+def test_occlusion_weight_weighs_the_hidden_peaks():
+    """``occlusion_weight`` g: a peak of visibility v weighs 1 + g (1 - v) in the heatmap term (hand-built map),
+    the other terms are unchanged; g = 0 or every object fully visible gives the plain loss; bad values and
+    targets without visibility are refused naming the key."""
+    from centerloc3d.losses import focal_loss
+
+    t, perfect = make_batch()
+    out = make_outputs(perfect)
+    plain = CenterLoc3DLoss()(out, t)[1]
+    t["visibility"] = torch.ones(2, K)
+    assert CenterLoc3DLoss(occlusion_weight=2.5)(out, t)[1]["heatmap"].item() == pytest.approx(plain["heatmap"].item(), rel=1e-6)
+    t["visibility"][1, 0] = 0.4  # the truck of image 1 is 60 % hidden: its peak weighs 1 + 2.5 x 0.6 = 2.5
+    weights = torch.ones(2, 3, H, W)
+    y, x = divmod(int(t["ind"][1, 0]), W)
+    weights[1, int(t["cls"][1, 0]), y, x] = 2.5
+    expected = focal_loss(out["heatmap"], t["heatmap"], peak_weights=weights)
+    weighted = CenterLoc3DLoss.from_config({"occlusion_weight": 2.5})(out, t)[1]
+    assert weighted["heatmap"].item() == pytest.approx(expected.item(), rel=1e-6)
+    assert weighted["heatmap"] > plain["heatmap"]
+    for name in LOSS_NAMES[1:]:
+        assert weighted[name].item() == pytest.approx(plain[name].item(), rel=1e-6)
+    assert CenterLoc3DLoss(occlusion_weight=0.0)(out, t)[1]["heatmap"].item() == pytest.approx(plain["heatmap"].item(), rel=1e-6)
+    for bad in (-1.0, "heavy", float("inf")):
+        with pytest.raises(ValueError, match="occlusion_weight"):
+            CenterLoc3DLoss.from_config({"occlusion_weight": bad})
+    del t["visibility"]
+    with pytest.raises(ValueError, match="visibility"):
+        CenterLoc3DLoss(occlusion_weight=1.0)(out, t)

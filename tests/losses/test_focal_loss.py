@@ -75,3 +75,20 @@ def test_class_weights_scale_the_peaks_of_their_class_only():
     assert p0 > 0  # both peaks really exist
     with pytest.raises(ValueError, match="one weight per class"):
         focal_loss(pred, gt, class_weights=[1.0, 2.0, 3.0])
+
+
+def test_peak_weights_scale_single_peaks():
+    """A weight map 2.5 at one of two peaks of one class: the loss gains 1.5x that peak's term alone; the map is
+    read at the peaks only (a weight on a negative cell changes nothing)."""
+    g = torch.Generator().manual_seed(2)
+    pred = torch.rand(1, 2, 4, 4, generator=g, dtype=torch.float64) * 0.98 + 0.01
+    gt = torch.rand(1, 2, 4, 4, generator=g, dtype=torch.float64) * 0.9
+    gt[0, 0, 1, 1] = gt[0, 0, 3, 2] = 1.0
+    peak = lambda p: -(1 - p) ** 2 * math.log(p)
+    weights = torch.ones_like(pred)
+    weights[0, 0, 3, 2] = 2.5
+    weights[0, 1, 0, 0] = 7.0  # not a peak
+    expected = reference_focal(pred.numpy(), gt.numpy()) + 1.5 * peak(pred[0, 0, 3, 2].item()) / 2
+    assert focal_loss(pred, gt, peak_weights=weights).item() == pytest.approx(expected, rel=1e-12)
+    with pytest.raises(ValueError, match="peak_weights"):
+        focal_loss(pred, gt, peak_weights=torch.ones(1, 2, 4))
