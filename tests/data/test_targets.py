@@ -164,13 +164,19 @@ def test_encoded_base_targets_decode_back_to_the_labels(tiny_dataset):
     assert checked > 10
 
 
-def most_hidden_frame(layout):
-    """``(image id, annotation)`` of the frame whose most hidden vehicle has the lowest ``visibility``."""
-    from centerloc3d.io.svld3d import read_annotation
+def most_hidden_frame(root):
+    """``(image id, annotation, RGB image, camera P)`` of the frame whose most hidden vehicle has the lowest
+    ``visibility``."""
+    import cv2
 
+    from centerloc3d.io.svld3d import DatasetLayout, read_annotation, read_calibration
+
+    layout = DatasetLayout(root)
     anns = {iid: read_annotation(layout.annotation(iid)) for iid in layout.annotation_ids()}
     iid = min(anns, key=lambda i: min((float(o.extra["visibility"]) for o in anns[i].objects), default=1.0))
-    return iid, anns[iid]
+    ann = anns[iid]
+    image = cv2.cvtColor(cv2.imread(str(layout.resolve_image(ann))), cv2.COLOR_BGR2RGB)
+    return iid, ann, image, read_calibration(layout.resolve_calibration(ann), ann.size[:2]).P
 
 
 def test_visibility_reaches_the_targets(tiny_dataset):
@@ -178,18 +184,12 @@ def test_visibility_reaches_the_targets(tiny_dataset):
     the targets (1 for labels without the tag); a bad tag is refused naming the field."""
     import dataclasses
 
-    import cv2
-
     from centerloc3d.data.augment import hflip
-    from centerloc3d.io.svld3d import DatasetLayout, read_annotation, read_calibration
 
-    layout = DatasetLayout(tiny_dataset)
-    iid, ann = most_hidden_frame(layout)
+    iid, ann, image, P = most_hidden_frame(tiny_dataset)
     tags = np.array([float(o.extra["visibility"]) for o in ann.objects])
     assert len(tags) >= 2 and tags.min() < 0.9  # a vehicle is partly hidden in this frame
-    image = cv2.cvtColor(cv2.imread(str(layout.resolve_image(ann))), cv2.COLOR_BGR2RGB)
-    cam = read_calibration(layout.resolve_calibration(ann), ann.size[:2])
-    s = sample_from_labels(image, cam.P, ann.objects, iid)
+    s = sample_from_labels(image, P, ann.objects, iid)
     np.testing.assert_array_equal(s.visibility, tags)
     np.testing.assert_array_equal(hflip(s).visibility, tags)
     keep = np.arange(len(tags)) % 2 == 0
@@ -201,29 +201,24 @@ def test_visibility_reaches_the_targets(tiny_dataset):
     np.testing.assert_allclose(t["visibility"][:n], tags, rtol=1e-6)
     assert np.all(t["visibility"][n:] == 1.0)
     bare = [dataclasses.replace(o, extra={}) for o in ann.objects]
-    assert sample_from_labels(image, cam.P, bare, iid).visibility is None
-    assert np.all(encode_targets(to_input_size(sample_from_labels(image, cam.P, bare, iid), (512, 512)))["visibility"] == 1.0)
+    assert sample_from_labels(image, P, bare, iid).visibility is None
+    assert np.all(encode_targets(to_input_size(sample_from_labels(image, P, bare, iid), (512, 512)))["visibility"] == 1.0)
     bad = [dataclasses.replace(o, extra={"visibility": "1.7"}) for o in ann.objects]
     with pytest.raises(ValueError, match=f"{iid}.*'visibility'"):
-        sample_from_labels(image, cam.P, bad, iid)
+        sample_from_labels(image, P, bad, iid)
 
 
 def test_a_generated_batch_feeds_the_occlusion_weight(tiny_dataset):
     """The dataset's own tensors (``to_tensors`` + ``collate`` of a generated frame) carry the visibility the
     loss reads: with ``occlusion_weight`` the heatmap term is the focal loss with the peaks of the hidden
     vehicles weighted 1 + g (1 - v), built here by hand from the labels."""
-    import cv2
     import torch
 
     from centerloc3d.data.dataset import collate, to_tensors
-    from centerloc3d.io.svld3d import DatasetLayout, read_annotation, read_calibration
     from centerloc3d.losses import CenterLoc3DLoss, focal_loss
 
-    layout = DatasetLayout(tiny_dataset)
-    iid, ann = most_hidden_frame(layout)
-    image = cv2.cvtColor(cv2.imread(str(layout.resolve_image(ann))), cv2.COLOR_BGR2RGB)
-    cam = read_calibration(layout.resolve_calibration(ann), ann.size[:2])
-    s = to_input_size(sample_from_labels(image, cam.P, ann.objects, iid), (512, 512))
+    iid, ann, image, P = most_hidden_frame(tiny_dataset)
+    s = to_input_size(sample_from_labels(image, P, ann.objects, iid), (512, 512))
     _, t, _ = collate([to_tensors(s, 3, 64)])
     h = w = 512 // STRIDE
     g = torch.Generator().manual_seed(0)
