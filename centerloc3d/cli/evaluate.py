@@ -47,7 +47,8 @@ def run(args) -> int:
                                  flat_list=args.flat_list, progress=not args.quiet,
                                  one_class_per_peak=None if args.one_class_per_peak is None else args.one_class_per_peak == "true",
                                  runtime=args.runtime, onnx=args.onnx, placement=args.placement,
-                                 operating_threshold=args.operating_threshold, raw_sizes=args.raw_sizes)
+                                 operating_threshold=args.operating_threshold, raw_sizes=args.raw_sizes,
+                                 far_view=args.far_view)
     print(headline(result))
     if result["operating_point"] is not None:
         print(summary_line(result["operating_point"]))

@@ -46,6 +46,25 @@ def add_decoding_arguments(p) -> None:
     p.add_argument("--raw-sizes", action="store_true",
                    help="the network's own sizes, without the checkpoint's size calibration (eval.size_scale, written "
                         "by 'centerloc3d calibrate-sizes')")
+    p.add_argument("--far-view", type=far_view_argument, default=None, metavar="JSON|none",
+                   help="the zoomed second view of the image's far part (eval.far_view): 'none' for the main view "
+                        "alone, or a mapping such as '{\"crop\": [0.11, 0.11, 0.61, 0.56], \"from_m\": 90}'; "
+                        "default: the checkpoint's")
+
+
+def far_view_argument(text: str):
+    """``--far-view``: False for ``none``, else the :class:`~centerloc3d.engine.far_view.FarView` of a JSON mapping."""
+    import argparse
+    import json
+
+    from ..engine.far_view import FarView
+
+    if text.strip().lower() == "none":
+        return False
+    try:
+        return FarView.from_config(json.loads(text))
+    except (json.JSONDecodeError, TypeError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(f"--far-view: {exc}") from None
 
 
 def add_camera_arguments(p) -> None:
@@ -77,6 +96,7 @@ def run(args) -> int:
                      stride=args.stride, max_frames=args.max_frames, video_out=not args.no_video,
                      progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device,
                      brno_json=args.brno_json, runtime=args.runtime, onnx=args.onnx,
-                     overlap=not args.sequential, placement=args.placement, raw_sizes=args.raw_sizes)
+                     overlap=not args.sequential, placement=args.placement, raw_sizes=args.raw_sizes,
+                     far_view=args.far_view)
     print(result.summary())
     return 130 if result.interrupted else 0

@@ -1,4 +1,5 @@
-"""The paper's augmentations: colour jitter, horizontal flip, perspective transformation.
+"""The paper's augmentations: colour jitter, horizontal flip, perspective transformation; and a zoom (not the
+paper's: a random window of the input crop, for the far view of ``eval.far_view``).
 
 Each geometric augmentation updates the projection matrix with the image
 (:func:`centerloc3d.data.transforms.warp_sample`), so that projecting the 3D
@@ -26,6 +27,8 @@ class AugmentConfig:
         flip: probability of a horizontal flip.
         perspective: probability of a random perspective warp.
         perspective_strength: corner displacement, as a fraction of the image size.
+        zoom: probability that a sample's input crop is replaced by a random window of it (:func:`zoom_window`).
+        zoom_scale: that window's size is the crop's divided by this (>= 1): the network sees it this much larger.
     """
 
     color_jitter: float = 0.3
@@ -33,14 +36,28 @@ class AugmentConfig:
     flip: float = 0.5
     perspective: float = 0.3
     perspective_strength: float = 0.04
+    zoom: float = 0.0
+    zoom_scale: float = 1.5
 
     def __post_init__(self):
-        for name in ("color_jitter", "flip", "perspective", "perspective_strength"):
+        for name in ("color_jitter", "flip", "perspective", "perspective_strength", "zoom"):
             v = getattr(self, name)
             if not 0 <= v <= 1:
                 raise ValueError(f"augment.{name} must be in [0, 1], got {v}")
         if not 0 <= self.hue <= 90:
             raise ValueError(f"augment.hue must be in [0, 90] degrees, got {self.hue}")
+        if not 1 <= self.zoom_scale <= 4:
+            raise ValueError(f"augment.zoom_scale must be in [1, 4], got {self.zoom_scale}")
+
+
+def zoom_window(crop, scale: float, rng: np.random.Generator) -> tuple[float, float, float, float]:
+    """A window of ``crop`` (``(left, top, right, bottom)`` fractions of the image), ``1 / scale`` of its width and
+    height, placed uniformly at random inside it (two draws from ``rng``)."""
+    left, top, right, bottom = crop
+    w, h = (right - left) / scale, (bottom - top) / scale
+    x0 = left + rng.random() * (right - left - w)
+    y0 = top + rng.random() * (bottom - top - h)
+    return x0, y0, x0 + w, y0 + h
 
 
 def color_jitter(image: np.ndarray, strength: float, hue_deg: float, rng) -> np.ndarray:

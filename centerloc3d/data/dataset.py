@@ -30,7 +30,7 @@ from torch.utils.data import Dataset, get_worker_info
 
 from ..io.files import DataFormatError, require_complete_jpeg, resolve_in_root
 from ..io.svld3d import CALIB, IMAGES, DatasetLayout, read_annotation, read_calibration, read_flat_list
-from .augment import AugmentConfig, augment
+from .augment import AugmentConfig, augment, zoom_window
 from .sample import Sample, sample_from_labels
 from .targets import encode_targets
 from .transforms import crop_box, to_input_size
@@ -192,11 +192,15 @@ class SVLD3DDataset(Dataset):
         return sample_from_labels(image, cam.P, list(e.objects), e.image_id, self.centroid)
 
     def prepare(self, sample: Sample, index: int) -> Sample:
-        """Augment (when configured) and bring to the input size."""
+        """Augment (when configured) and bring to the input size (the crop, or with ``augment.zoom`` a random window
+        of it)."""
+        crop = self.crop
         if self.augment_cfg is not None:
             rng = np.random.default_rng(np.random.SeedSequence([self.seed, self.epoch, index]))
             sample = augment(sample, self.augment_cfg, rng)
-        return to_input_size(sample, self.input_size, self.resize, self.crop)
+            if self.augment_cfg.zoom > 0 and rng.random() < self.augment_cfg.zoom:  # no draw when off: runs unchanged
+                crop = zoom_window(crop if crop is not None else (0.0, 0.0, 1.0, 1.0), self.augment_cfg.zoom_scale, rng)
+        return to_input_size(sample, self.input_size, self.resize, crop)
 
     def __getitem__(self, index: int):
         """Item ``index``; when its image fails to load, the next readable one (recorded in :attr:`unreadable`

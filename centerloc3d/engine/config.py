@@ -58,11 +58,16 @@ class AugmentSection:
     flip: float = field(default=0.5, metadata=spec(ge=0, le=1))
     perspective: float = field(default=0.3, metadata=spec(ge=0, le=1))
     perspective_strength: float = field(default=0.04, metadata=spec(ge=0, le=0.3))
+    zoom: float = field(default=0.0, metadata=spec(ge=0, le=1, doc=(
+        "probability that a training sample's input crop is a random window of it, 1 / zoom_scale its size (not the "
+        "paper's: the framing of eval.far_view)")))
+    zoom_scale: float = field(default=1.5, metadata=spec(ge=1, le=4))
 
     def to_augment(self) -> AugmentConfig | None:
         if not self.enabled:
             return None
-        return AugmentConfig(self.color_jitter, self.hue, self.flip, self.perspective, self.perspective_strength)
+        return AugmentConfig(self.color_jitter, self.hue, self.flip, self.perspective, self.perspective_strength,
+                             self.zoom, self.zoom_scale)
 
 
 @dataclass(frozen=True)
@@ -134,6 +139,10 @@ class EvalSection:
         choices=CLASS_NAMES, ge=0.5, le=2.0, length=3, doc=(
             "a camera's size calibration: {class: [l, w, h] factors} applied to the decoded sizes, each box scaled "
             "about its bottom face's centre (written by 'centerloc3d calibrate-sizes'; None: the network's sizes)")))
+    far_view: dict[str, Any] | None = field(default=None, metadata=spec(doc=(
+        "a zoomed second view of the far road: {crop: [left, top, right, bottom] fractions of the image, from_m, "
+        "margin_m (5), overlap_iou (0.1)}; the network also runs on that window resized to the input size, and its "
+        "detections from from_m metres on replace the main view's (engine/far_view.py; None: one view)")))
 
 
 @dataclass(frozen=True)
@@ -176,6 +185,12 @@ def load_train_config(path, overrides: dict | None = None) -> TrainConfig:
         raise ConfigError(path, f"model.{unknown[0]}", f"unknown key (known keys: {', '.join(CenterLoc3D.CONFIG_KEYS)})")
     if cfg.eval.placement == "base" and cfg.model.get("base_head") is not True:
         raise ConfigError(path, "eval.placement", "'base' needs the base head: set model.base_head: true")
+    from .far_view import FarView
+
+    try:
+        FarView.from_config(cfg.eval.far_view)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(path, "eval.far_view", str(exc)) from None
     pretrained = cfg.model.get("pretrained")
     if pretrained is not None and not Path(pretrained).exists():
         raise ConfigError(path, "model.pretrained", f"file {pretrained} not found")

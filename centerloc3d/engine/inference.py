@@ -14,10 +14,11 @@ import torch
 
 from ..data.dataset import normalize_image
 from ..data.sample import Sample
-from ..data.transforms import to_input_size
+from ..data.transforms import crop_box, to_input_size
 from ..decode import Detections, decode, size_scale_matrix
 from ..model import CenterLoc3D
 from .checkpoint import load_checkpoint
+from .far_view import FarView, merge_views
 
 
 def training_state(checkpoint) -> dict:
@@ -53,6 +54,8 @@ class Predictor:
         crop: ``(left, top, right, bottom)`` fractions of each image kept before the resize (as in training), or None.
         K, score_threshold, one_class_per_peak, placement: decoding settings (see :func:`~centerloc3d.decode.decode`).
         size_scale: ``{class: (l, w, h) factors}``, the camera's size calibration (``eval.size_scale``), or None.
+        far_view: a :class:`~centerloc3d.engine.far_view.FarView` (``eval.far_view``): the network also runs on that
+            window of each image and its detections replace the main view's far ones; or None (one view).
         channels_last: run in channels-last memory format (faster on CPU).
         runner: the network runner, ``images (B, 3, H, W) -> dict of head maps``
             (:class:`~centerloc3d.engine.onnx_export.TorchRunner` of ``model`` when None, or an
@@ -69,6 +72,7 @@ class Predictor:
     one_class_per_peak: bool = False
     placement: str = "centroid"
     size_scale: dict | None = None
+    far_view: FarView | None = None
     channels_last: bool = True
     runner: object = None
 
@@ -85,7 +89,8 @@ class Predictor:
         default, spinning they slow the Predictor's own preprocessing and decoding (torch) down, measured 2-20x);
         ``operating_point``: the score threshold is the config's ``eval.predict_threshold`` where it has one (the
         model's operating point, for predictions) instead of ``eval.score_threshold`` (for evaluation);
-        ``raw_sizes``: decode the network's sizes, without the checkpoint's size calibration (``eval.size_scale``).
+        ``raw_sizes``: decode the network's sizes, without the checkpoint's size calibration (``eval.size_scale``);
+        ``far_view``: replaces the checkpoint's ``eval.far_view`` (a :class:`FarView`, or False for the main view alone).
         """
         from .onnx_export import check_runtime
 
@@ -101,8 +106,11 @@ class Predictor:
                                                        else ev.get("score_threshold", 0.1)),
                   one_class_per_peak=bool(ev.get("one_class_per_peak", False)),
                   placement=ev.get("placement", "centroid"),
-                  size_scale=None if raw_sizes else ev.get("size_scale"))
+                  size_scale=None if raw_sizes else ev.get("size_scale"),
+                  far_view=FarView.from_config(ev.get("far_view")))
         kw.update({k: v for k, v in overrides.items() if v is not None})
+        if kw["far_view"] is False:
+            kw["far_view"] = None
         if runtime == "onnxruntime":
             from ..io.files import file_digest
             from .onnx_export import OnnxRuntimeRunner, cached_export
@@ -121,6 +129,8 @@ class Predictor:
         return cls(model_from_state(state, device), **kw)
 
     def __post_init__(self):
+        if self.far_view is not None and not isinstance(self.far_view, FarView):
+            self.far_view = FarView.from_config(self.far_view)
         self._size_factors = size_scale_matrix(self.size_scale)
         if self.runner is None:
             from .onnx_export import TorchRunner
@@ -136,8 +146,17 @@ class Predictor:
     @torch.no_grad()
     def __call__(self, images: list[np.ndarray], P: list[np.ndarray]) -> list[Detections]:
         """Detections of uint8 RGB ``images`` whose cameras are ``P`` (each ``(3, 4)``, original pixels)."""
-        samples = [to_input_size(_bare_sample(im, p), self.input_size, self.resize, self.crop)
-                   for im, p in zip(images, P)]
+        self.last_seconds = 0.0
+        dets = self._view(images, P, self.crop)
+        if self.far_view is None:
+            return dets
+        far = self._view(images, P, self.far_view.crop)
+        return [merge_views(d, f, p, crop_box((im.shape[1], im.shape[0]), self.far_view.crop), self.far_view)
+                for d, f, p, im in zip(dets, far, P, images)]
+
+    def _view(self, images, P, crop) -> list[Detections]:
+        """The detections of one view: each image's ``crop`` resized to the input size (``last_seconds`` += its time)."""
+        samples = [to_input_size(_bare_sample(im, p), self.input_size, self.resize, crop) for im, p in zip(images, P)]
         x = torch.stack([normalize_image(s.image) for s in samples])
         t0 = time.perf_counter()
         out = self.runner(x)
@@ -145,7 +164,7 @@ class Predictor:
                       torch.from_numpy(np.stack([s.A for s in samples])), K=self.K, score_threshold=self.score_threshold,
                       one_class_per_peak=self.one_class_per_peak, placement=self.placement,
                       size_scale=self._size_factors)
-        self.last_seconds = time.perf_counter() - t0
+        self.last_seconds += time.perf_counter() - t0
         return dets
 
 

@@ -108,3 +108,40 @@ def test_crop_keeps_the_pixels_and_labels_of_the_part_it_keeps():
     for bad in ((0.0, 0.5, 1.0, 0.5), (-0.1, 0.0, 1.0, 1.0), (0.0, 0.0, 1.2, 1.0)):
         with pytest.raises(ValueError, match="crop"):
             to_input_size(s, (384, 160), "resize", crop=bad)
+
+
+def test_zoom_window_by_hand_and_the_dataset_zoom_keeps_labels_on_the_projection(tiny_dataset):
+    """augment.zoom: the window is 1 / scale of the crop, at the rng's two uniform draws inside it; a zoomed sample's
+    labels project through its P, its pixel map is the window's, and zoom 0 draws nothing (the same samples)."""
+    from centerloc3d.data.augment import zoom_window
+    from centerloc3d.data.dataset import SVLD3DDataset, Source
+    from centerloc3d.data.transforms import apply_homography, input_matrix
+
+    u = np.random.default_rng(7).random(2)
+    window = zoom_window((0.0, 0.2, 1.0, 1.0), 2.0, np.random.default_rng(7))
+    np.testing.assert_allclose(window, [0.5 * u[0], 0.2 + 0.4 * u[1], 0.5 * u[0] + 0.5, 0.2 + 0.4 * u[1] + 0.4])
+    assert zoom_window((0.1, 0.1, 0.9, 0.5), 1.0, np.random.default_rng(0)) == (0.1, 0.1, 0.9, 0.5)
+
+    crop = (0.0, 0.25, 1.0, 1.0)
+    make = lambda **zoom: SVLD3DDataset([Source(str(tiny_dataset), split=None)], input_size=(384, 160), resize="resize",
+                                       crop=crop, augment=AugmentConfig(flip=0.0, perspective=0.0, **zoom))
+    zoomed, plain, off = make(zoom=1.0, zoom_scale=1.5), make(), make(zoom=0.0, zoom_scale=3.0)
+    for i in range(3):
+        s = zoomed.load_sample(i)
+        out = zoomed.prepare(s, i)
+        # the window the dataset drew: the same stream (seed, epoch, index), after the colour jitter's draws
+        rng = np.random.default_rng(np.random.SeedSequence([zoomed.seed, zoomed.epoch, i]))
+        augment(s, zoomed.augment_cfg, rng)
+        assert rng.random() < 1.0
+        expected = input_matrix(s.size, (384, 160), "resize", zoom_window(crop, 1.5, rng))
+        np.testing.assert_allclose(out.A, expected, atol=1e-9)
+        assert expected[0, 0] == pytest.approx(1.5 * 384 / s.size[0])  # 1.5x the plain crop's scale
+        if len(out):
+            assert reprojection_error(out) < 1e-3  # the files' rounding (1e-4 px), scaled 1.5x
+            np.testing.assert_allclose(apply_homography(out.A, s.vertex2d), out.vertex2d, atol=1e-6)
+        a, b = plain.prepare(plain.load_sample(i), i), off.prepare(off.load_sample(i), i)
+        np.testing.assert_array_equal(a.image, b.image)
+        np.testing.assert_allclose(a.A, b.A)
+    for bad, field in (({"zoom": 1.5}, "zoom"), ({"zoom_scale": 0.5}, "zoom_scale")):
+        with pytest.raises(ValueError, match=f"augment.{field} must be"):
+            AugmentConfig(**bad)
