@@ -48,7 +48,8 @@ def add_decoding_arguments(p) -> None:
                         "by 'centerloc3d calibrate-sizes')")
     p.add_argument("--far-view", type=far_view_argument, default=None, metavar="JSON|none",
                    help="the zoomed second view of the image's far part (eval.far_view): 'none' for the main view "
-                        "alone, or a mapping such as '{\"crop\": [0.11, 0.11, 0.61, 0.56], \"from_m\": 90}'; "
+                        "alone, or a mapping such as '{\"crop\": [0.03125, 0.1111, 0.6979, 0.7037], \"from_m\": 90}' "
+                        "(keys: crop, from_m, margin_m, overlap_iou); "
                         "default: the checkpoint's")
 
 

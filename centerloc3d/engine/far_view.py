@@ -5,8 +5,8 @@ At 100-120 m along scene A's road one row of the 640x320 input spans about
 off (0.2-0.3 m at 40-80 m): too coarse for 3D IoU 0.5 with a 4 m car. The
 far view runs the same network a second time on a window of the ORIGINAL
 frame around the far part of the road (``crop``, fractions of the image,
-resized to the same input size: a window half the width and height of the
-main view's sees the far cars at twice the scale), decodes it with that
+resized to the same input size: a window 1 / 1.5 of the main view's width
+and height sees the far cars 1.5x larger), decodes it with that
 window's own camera matrix (exact: a crop and a resize are a pixel map, see
 :func:`~centerloc3d.data.transforms.input_matrix`), and merges:
 
@@ -17,6 +17,12 @@ window's own camera matrix (exact: a crop and a resize are a pixel map, see
 - where a kept detection of one view overlaps one of the other on the road
   (bird's-eye IoU above ``overlap_iou``), the one whose view owns the distance
   of the pair's mean centre (the far view from ``from_m`` on) stays.
+
+On scene A's synthetic validation frames a 1.5x window from 90 m finds 75 %
+of the cars at 100-120 m at 3D IoU 0.5 instead of 51 % (a 2x window, outside
+the scales the network was trained on, puts boxes on nothing); on its real
+frames it places the three cars there 1-2 m too near (docs/synthetic_to_real.md,
+"A zoomed second view of the far road").
 
 Distances are those of the detection's centre from the camera's foot, read off
 ``P`` (:func:`camera_foot`), so the rule holds for any calibration's world frame.
