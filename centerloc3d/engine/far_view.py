@@ -25,7 +25,7 @@ frames it places the three cars there 1-2 m too near (docs/synthetic_to_real.md,
 "A zoomed second view of the far road").
 
 Distances are those of the detection's centre from the camera's foot, read off
-``P`` (:func:`camera_foot`), so the rule holds for any calibration's world frame.
+``P`` (:func:`~centerloc3d.geometry.road_frame.projection_centre`), so the rule holds for any calibration's world frame.
 
 The far view's ``vertex2d`` are the projections of its decoded 3D boxes, not
 the vertex head's output: that head regresses absolute input positions
@@ -43,6 +43,7 @@ import numpy as np
 
 from ..decode import Detections
 from ..geometry import box_vertices, project_points
+from ..geometry.road_frame import projection_centre
 from ..metrics.iou import iou_bev
 
 KEYS = ("crop", "from_m", "margin_m", "overlap_iou")
@@ -103,21 +104,17 @@ class FarView:
                 "overlap_iou": self.overlap_iou}
 
 
-def camera_foot(P) -> np.ndarray:
-    """``(2,)`` world ``(x, y)`` (m) of the camera centre of ``P (3, 4)``: its foot on the road plane z = 0.
+def with_projected_boxes(det: Detections, P) -> Detections:
+    """``det`` with ``vertex2d`` replaced by its 3D boxes projected through ``P (3, 4)`` (original pixels)."""
+    out = det.select(np.arange(len(det)))
+    if len(det):
+        out.vertex2d = project_points(np.asarray(P, dtype=np.float64), box_vertices(det.center3d, det.dims))
+    return out
 
-    The centre ``C`` solves ``P [C; 1] = 0``: ``C = -M^-1 p4`` with ``M = P[:, :3]``.
-    """
-    P = np.asarray(P, dtype=np.float64)
-    return (-np.linalg.solve(P[:, :3], P[:, 3]))[:2]
 
-
-def inside_window(det: Detections, P, window) -> np.ndarray:
-    """``(N,)`` whether each detection's 3D box projects through ``P (3, 4)`` wholly into ``window`` ``(x0, y0, x1, y1)``
-    (original pixels)."""
-    if not len(det):
-        return np.zeros(0, dtype=bool)
-    uv = project_points(np.asarray(P, dtype=np.float64), box_vertices(det.center3d, det.dims))  # (N, 8, 2)
+def inside_window(det: Detections, window) -> np.ndarray:
+    """``(N,)`` whether all 8 ``vertex2d`` of each detection lie in ``window`` ``(x0, y0, x1, y1)`` (original pixels)."""
+    uv = det.vertex2d.reshape(-1, 8, 2)
     x0, y0, x1, y1 = window
     return ((uv[..., 0] >= x0) & (uv[..., 0] <= x1) & (uv[..., 1] >= y0) & (uv[..., 1] <= y1)).all(axis=1)
 
@@ -140,12 +137,11 @@ def merge_views(main: Detections, far: Detections, P, window, view: FarView) -> 
     Returns:
         The merged detections, sorted by descending score.
     """
-    foot = camera_foot(P)
+    foot = projection_centre(P)[:2]
     dist = lambda d: np.hypot(d.center3d[:, 0] - foot[0], d.center3d[:, 1] - foot[1])
     near_kept = main.select(dist(main) < view.from_m + view.margin_m)
-    far_kept = far.select((dist(far) >= view.from_m - view.margin_m) & inside_window(far, P, window))
-    far_kept.vertex2d = project_points(np.asarray(P, dtype=np.float64), box_vertices(far_kept.center3d, far_kept.dims)) \
-        if len(far_kept) else far_kept.vertex2d
+    far = with_projected_boxes(far, P)  # once: the window test and the output both use them
+    far_kept = far.select((dist(far) >= view.from_m - view.margin_m) & inside_window(far, window))
     if len(near_kept) and len(far_kept):
         iou = iou_bev(near_kept.box3d, far_kept.box3d)
         mid = np.hypot((near_kept.center3d[:, None, 0] + far_kept.center3d[None, :, 0]) / 2 - foot[0],

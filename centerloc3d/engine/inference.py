@@ -54,8 +54,8 @@ class Predictor:
         crop: ``(left, top, right, bottom)`` fractions of each image kept before the resize (as in training), or None.
         K, score_threshold, one_class_per_peak, placement: decoding settings (see :func:`~centerloc3d.decode.decode`).
         size_scale: ``{class: (l, w, h) factors}``, the camera's size calibration (``eval.size_scale``), or None.
-        far_view: a :class:`~centerloc3d.engine.far_view.FarView` (``eval.far_view``): the network also runs on that
-            window of each image and its detections replace the main view's far ones; or None (one view).
+        far_view: a :class:`~centerloc3d.engine.far_view.FarView` or its ``eval.far_view`` mapping: the network also
+            runs on that window of each image and its detections replace the main view's far ones; None or False: one view.
         channels_last: run in channels-last memory format (faster on CPU).
         runner: the network runner, ``images (B, 3, H, W) -> dict of head maps``
             (:class:`~centerloc3d.engine.onnx_export.TorchRunner` of ``model`` when None, or an
@@ -107,10 +107,8 @@ class Predictor:
                   one_class_per_peak=bool(ev.get("one_class_per_peak", False)),
                   placement=ev.get("placement", "centroid"),
                   size_scale=None if raw_sizes else ev.get("size_scale"),
-                  far_view=FarView.from_config(ev.get("far_view")))
+                  far_view=ev.get("far_view"))
         kw.update({k: v for k, v in overrides.items() if v is not None})
-        if kw["far_view"] is False:
-            kw["far_view"] = None
         if runtime == "onnxruntime":
             from ..io.files import file_digest
             from .onnx_export import OnnxRuntimeRunner, cached_export
@@ -129,8 +127,10 @@ class Predictor:
         return cls(model_from_state(state, device), **kw)
 
     def __post_init__(self):
-        if self.far_view is not None and not isinstance(self.far_view, FarView):
-            self.far_view = FarView.from_config(self.far_view)
+        if self.far_view is False:  # the override for "the main view alone"
+            self.far_view = None
+        elif not isinstance(self.far_view, FarView):
+            self.far_view = FarView.from_config(self.far_view)  # a config mapping, or None
         self._size_factors = size_scale_matrix(self.size_scale)
         if self.runner is None:
             from .onnx_export import TorchRunner

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from centerloc3d.decode import Detections
-from centerloc3d.engine.far_view import FarView, camera_foot, inside_window, merge_views
+from centerloc3d.engine.far_view import FarView, inside_window, merge_views, with_projected_boxes
 from centerloc3d.geometry import CameraModel, box_vertices, project_points
+from centerloc3d.geometry.road_frame import projection_centre
 from centerloc3d.scene import load_scene
 
 EXE = Path(sys.executable).with_name("centerloc3d")
@@ -21,12 +22,12 @@ WINDOW = (480.0, 0.0, 1440.0, 540.0)  # VIEW.crop of a 1920x1080 image
 
 def test_camera_foot_of_the_papers_camera_and_of_a_shifted_world_frame():
     cam = CameraModel(focal=2878.13, tilt=0.17874, pan=0.26604, height=10.119, image_size=(1920, 1080))
-    np.testing.assert_allclose(camera_foot(cam.P), [0.0, 0.0], atol=1e-9)  # the road frame's origin is the foot
+    np.testing.assert_allclose(projection_centre(cam.P)[:2], [0.0, 0.0], atol=1e-9)  # the road frame's origin is the foot
     # a world frame whose origin lies at (-12, 30) m from the foot: X_old = X_new + t, so the foot is at -t
     t = np.array([12.0, -30.0, 0.0])
     shift = np.eye(4)
     shift[:3, 3] = t
-    np.testing.assert_allclose(camera_foot(cam.P @ shift), [-12.0, 30.0], atol=1e-9)
+    np.testing.assert_allclose(projection_centre(cam.P @ shift)[:2], [-12.0, 30.0], atol=1e-9)
 
 
 P_HAND = CameraModel(focal=2000.0, tilt=0.2, pan=0.0, height=10.0, image_size=(1920, 1080)).P  # foot at the origin
@@ -53,7 +54,7 @@ def test_merge_keeps_each_views_distances_and_resolves_the_pairs_by_hand():
                 (0, 84, 0.7),      # nearer than from_m - margin: the main view's
                 (30, 110, 0.4),    # projects right of the window (u > 1440 px): dropped
                 (3.5, 120, 0.2)])  # another lane at 120 m: kept
-    assert inside_window(far, P_HAND, WINDOW).tolist() == [True, True, True, False, True]
+    assert inside_window(far, WINDOW).tolist() == [True, True, True, False, True]
     main.vertex2d = main.vertex2d + 0.5  # the main view's regressed vertices are kept as they are ...
     far.vertex2d = np.zeros_like(far.vertex2d)  # ... the far view's replaced by its projected 3D boxes
     out = merge_views(main, far, P_HAND, WINDOW, VIEW)
@@ -137,13 +138,12 @@ def test_predictor_far_view_from_zero_is_the_window_alone(trained):
         merged = two([image], [P])[0]
         alone = windowed([image], [P])[0]
         window = crop_box((image.shape[1], image.shape[0]), crop)
-        inside = alone.select(inside_window(alone, P, window))
-        assert len(inside) > 0  # (the one-step network's boxes are small: few or none are cut; the hand test cuts)
         # the far view's vertices are its 3D boxes projected (its vertex head regresses absolute input positions of
         # the main view's framing), the rest exactly the windowed Predictor's
-        np.testing.assert_allclose(merged.vertex2d, project_points(P, box_vertices(inside.center3d, inside.dims)),
-                                   atol=1e-9)
-        inside.vertex2d = merged.vertex2d
+        inside = with_projected_boxes(alone, P)
+        np.testing.assert_allclose(inside.vertex2d, project_points(P, box_vertices(alone.center3d, alone.dims)))
+        inside = inside.select(inside_window(inside, window))
+        assert len(inside) > 0  # (the one-step network's boxes are small: few or none are cut; the hand test cuts)
         same(merged, inside)
         uv = project_points(P, box_vertices(merged.center3d, merged.dims)).reshape(-1, 2)
         assert uv[:, 0].min() >= window[0] and uv[:, 0].max() <= window[2] and uv[:, 1].max() <= window[3]
