@@ -15,9 +15,13 @@ at z = h / 2, a height error dh moves a box along the road by about
 60-120 m for a 10 m mast); on the road plane it does not move it.
 
 ``size_scale`` (a camera's size calibration, ``eval.size_scale``; not the
-paper's): each class's decoded ``(l, w, h)`` times its factors, the box
-scaled about the centre of its bottom face (where it stands on the road
-stays put, its centre rises to the new h / 2). See
+paper's): each class's decoded ``(l, w, h)`` times its factors. With
+``size_anchor='centroid'`` (the default) the 2D centroid stays put and is
+back-projected at the calibrated h / 2: eq. 6 with the calibrated height,
+so a box calibrated taller stands nearer the camera, by the same
+(dh / 2) y / (H - h / 2) as above. With ``size_anchor='bottom'`` the box is
+scaled about the centre of its bottom face instead (where the short box
+stood on the road stays put, its centre rises to the new h / 2). See
 :mod:`centerloc3d.engine.size_calibration`.
 """
 from __future__ import annotations
@@ -28,7 +32,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .constants import CLASS_NAMES, OUTPUT_STRIDE, PLACEMENTS
+from .constants import CLASS_NAMES, OUTPUT_STRIDE, PLACEMENTS, SIZE_ANCHORS
 from .geometry import backproject_points, box_2d, box_vertices, perspective_from_center, project_points, projected_center
 from .io.svld3d import Annotation, ObjectLabel
 from .losses.regression import gather_feature
@@ -88,7 +92,7 @@ def _apply_homography(A: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
 def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 0.1,
            class_names=CLASS_NAMES, stride: int = STRIDE, min_dim: float = 1e-2,
            drop_above_horizon: bool = True, one_class_per_peak: bool = False,
-           placement: str = "centroid", size_scale=None) -> list[Detections]:
+           placement: str = "centroid", size_scale=None, size_anchor: str = "centroid") -> list[Detections]:
     """Decode a batch of head outputs into per-image detections in original-image pixels.
 
     Args:
@@ -116,13 +120,17 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
             (the image point centroid + ``base`` back-projected at z = 0, the centre h / 2 above it; needs the
             ``base`` output). Either way ``centroid2d`` is the projection of the returned centre.
         size_scale: ``(C, 3)`` multipliers of the decoded ``(l, w, h)`` per class (:func:`size_scale_matrix`), applied
-            after the placement about the bottom face's centre (x, y kept, z = the new h / 2), or None.
+            after the placement, or None.
+        size_anchor: what ``size_scale`` keeps of each box: ``'centroid'``, its 2D centroid (back-projected again
+            at the new h / 2), or ``'bottom'``, its bottom face's centre (x, y kept, z = the new h / 2).
 
     Returns:
         One :class:`Detections` per image, sorted by descending score.
     """
     if placement not in PLACEMENTS:
         raise ValueError(f"decode: placement must be one of {', '.join(PLACEMENTS)}, got {placement!r}")
+    if size_anchor not in SIZE_ANCHORS:
+        raise ValueError(f"decode: size_anchor must be one of {', '.join(SIZE_ANCHORS)}, got {size_anchor!r}")
     if placement == "base" and "base" not in outputs:
         raise ValueError("decode: placement 'base' needs a model with the base head (model.base_head: true)")
     heat = outputs["heatmap"]
@@ -176,8 +184,11 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
         if factors.shape != (c, 3):
             raise ValueError(f"decode: size_scale must be ({c}, 3) factors (one row per class), got {tuple(factors.shape)}")
         dims = dims * factors[cls]
-        center3d = torch.cat([center3d[..., :2], dims[..., 2:] / 2.0], -1)
-        centroid_in = project_points(P, center3d)
+        if size_anchor == "centroid":
+            center3d, depth = backproject_points(P, centroid_in, dims[..., 2] / 2.0, return_depth=True)
+        else:
+            center3d = torch.cat([center3d[..., :2], dims[..., 2:] / 2.0], -1)
+            centroid_in = project_points(P, center3d)
 
     A_inv = torch.linalg.inv(A)
     centroid = _apply_homography(A_inv, centroid_in)

@@ -5,6 +5,7 @@ from .predict import add_camera_arguments, camera_kwargs
 
 
 def add_parser(sub) -> None:
+    from ..constants import SIZE_ANCHORS
     from ..engine.size_calibration import MIN_COUNT
 
     p = sub.add_parser("calibrate-sizes", help="set a checkpoint's eval.size_scale so that its mean decoded size per "
@@ -21,6 +22,11 @@ def add_parser(sub) -> None:
                    help=f"least detections and reference labels of a class to calibrate it (default {MIN_COUNT})")
     p.add_argument("--score-threshold", type=float, default=None,
                    help="the detections measured (default: the checkpoint's operating point, eval.predict_threshold)")
+    p.add_argument("--anchor", choices=SIZE_ANCHORS, default="centroid",
+                   help="what the calibration keeps of a decoded box (eval.size_anchor): centroid (its 2D centroid, "
+                        "back-projected again at the calibrated half height: the paper's eq. 6 with the calibrated "
+                        "height; the default) or bottom (its bottom face's centre: the box grows upwards where the "
+                        "network's box stood)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -30,7 +36,7 @@ def run(args) -> int:
 
     record = calibrate_checkpoint(args.checkpoint, args.input, args.reference, args.out, **camera_kwargs(args),
                                   min_count=args.min_count, progress=not args.quiet,
-                                  score_threshold=args.score_threshold)
+                                  score_threshold=args.score_threshold, anchor=args.anchor)
     print(f"size calibration on {record['n_frames']} frames of {args.input} against {args.reference}:")
     print(calibration_table(record))
     print(f"eval.size_scale: {record['size_scale']} -> {args.out}")

@@ -36,9 +36,9 @@ def add_parser(sub) -> None:
 
 
 def add_decoding_arguments(p) -> None:
-    """``--placement centroid|base`` (default None: the checkpoint's ``eval.placement``) and ``--raw-sizes``, for
-    predict and eval."""
-    from ..constants import PLACEMENTS
+    """``--placement centroid|base``, ``--raw-sizes``, ``--size-anchor bottom|centroid`` and ``--far-view`` (default
+    None: the checkpoint's ``eval`` settings), for predict and eval."""
+    from ..constants import PLACEMENTS, SIZE_ANCHORS
 
     p.add_argument("--placement", choices=PLACEMENTS, default=None,
                    help="where a box stands: centroid (the paper's, at half its height) or base (the base head's "
@@ -46,6 +46,10 @@ def add_decoding_arguments(p) -> None:
     p.add_argument("--raw-sizes", action="store_true",
                    help="the network's own sizes, without the checkpoint's size calibration (eval.size_scale, written "
                         "by 'centerloc3d calibrate-sizes')")
+    p.add_argument("--size-anchor", choices=SIZE_ANCHORS, default=None,
+                   help="what the size calibration keeps of a box: centroid (its 2D centroid, back-projected at the "
+                        "calibrated half height) or bottom (its bottom face's centre); default: the checkpoint's "
+                        "(eval.size_anchor)")
     p.add_argument("--far-view", type=far_view_argument, default=None, metavar="JSON|none",
                    help="the zoomed second view of the image's far part (eval.far_view): 'none' for the main view "
                         "alone, or a mapping such as '{\"crop\": [0.03125, 0.1111, 0.6979, 0.7037], \"from_m\": 90}' "
@@ -98,6 +102,6 @@ def run(args) -> int:
                      progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device,
                      brno_json=args.brno_json, runtime=args.runtime, onnx=args.onnx,
                      overlap=not args.sequential, placement=args.placement, raw_sizes=args.raw_sizes,
-                     far_view=args.far_view)
+                     far_view=args.far_view, size_anchor=args.size_anchor)
     print(result.summary())
     return 130 if result.interrupted else 0

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config_schema import ConfigError, build, load_yaml, spec
-from ..constants import CLASS_NAMES, PLACEMENTS
+from ..constants import CLASS_NAMES, PLACEMENTS, SIZE_ANCHORS
 from ..data.augment import AugmentConfig
 
 
@@ -137,8 +137,12 @@ class EvalSection:
     region: tuple[float, ...] | None = field(default=None, metadata=spec(gt=0, length=2, doc="(D_ry, D_rx) m; default: the scenes'"))
     size_scale: dict[str, tuple[float, ...]] | None = field(default=None, metadata=spec(
         choices=CLASS_NAMES, ge=0.5, le=2.0, length=3, doc=(
-            "a camera's size calibration: {class: [l, w, h] factors} applied to the decoded sizes, each box scaled "
-            "about its bottom face's centre (written by 'centerloc3d calibrate-sizes'; None: the network's sizes)")))
+            "a camera's size calibration: {class: [l, w, h] factors} applied to the decoded sizes, the box placed "
+            "by size_anchor (written by 'centerloc3d calibrate-sizes'; None: the network's sizes)")))
+    size_anchor: str = field(default="centroid", metadata=spec(choices=SIZE_ANCHORS, doc=(
+        "what size_scale keeps of a decoded box: centroid (its 2D centroid, back-projected again at the calibrated "
+        "half height: eq. 6 with the calibrated height) or bottom (its bottom face's centre: the box grows upwards "
+        "where the network's box stood)")))
     far_view: dict[str, Any] | None = field(default=None, metadata=spec(doc=(
         "a zoomed second view of the far road: {crop: [left, top, right, bottom] fractions of the image, from_m, "
         "margin_m (5), overlap_iou (0.1)}; the network also runs on that window resized to the input size, and its "

@@ -517,7 +517,7 @@ class _Deliver:
 
 
 def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str = "torch", onnx=None, batch: int = 1,
-                    placement: str | None = None, raw_sizes: bool = False, far_view=None):
+                    placement: str | None = None, raw_sizes: bool = False, far_view=None, size_anchor: str | None = None):
     """The :class:`~centerloc3d.engine.inference.Predictor` of ``checkpoint`` (device default: CUDA when present, else CPU;
     ``runtime='onnxruntime'``: the CPU, the ``onnx`` file or the checkpoint exported into a cache file, dynamic batch when ``batch > 1``)."""
     import torch
@@ -527,10 +527,11 @@ def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str =
     if runtime == "onnxruntime":
         return Predictor.from_checkpoint(checkpoint, device=device, runtime=runtime, onnx=onnx, dynamic_batch=batch > 1,
                                          K=K, score_threshold=score_threshold, operating_point=True, placement=placement,
-                                         raw_sizes=raw_sizes, far_view=far_view)
+                                         raw_sizes=raw_sizes, far_view=far_view, size_anchor=size_anchor)
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
     return Predictor.from_checkpoint(checkpoint, device=dev, runtime=runtime, K=K, score_threshold=score_threshold,
-                                     operating_point=True, placement=placement, raw_sizes=raw_sizes, far_view=far_view)
+                                     operating_point=True, placement=placement, raw_sizes=raw_sizes, far_view=far_view,
+                                     size_anchor=size_anchor)
 
 
 # --------------------------------------------------------------------------- the job
@@ -545,7 +546,8 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             max_frames: int | None = None, video_out: bool = True, progress: bool = True,
             score_threshold: float | None = None, K: int | None = None, device=None, brno_json=None,
             runtime: str = "torch", onnx=None, ground=None, select=None, overlap: bool = True,
-            placement: str | None = None, raw_sizes: bool = False, far_view=None) -> PredictResult:
+            placement: str | None = None, raw_sizes: bool = False, far_view=None,
+            size_anchor: str | None = None) -> PredictResult:
     """Run a checkpoint over an image, a folder of images or a video and write the results under ``out_dir``.
 
     Args:
@@ -565,6 +567,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             its ``predict_threshold``, the model's operating point, where it has one, else its ``score_threshold``;
             ``placement``: see :func:`~centerloc3d.decode.decode`).
         raw_sizes: decode the network's sizes, without the checkpoint's size calibration (``eval.size_scale``).
+        size_anchor: what that calibration keeps of a box, ``'bottom'`` or ``'centroid'`` (None: ``eval.size_anchor``).
         far_view: replaces the checkpoint's ``eval.far_view`` (a :class:`~centerloc3d.engine.far_view.FarView`, or False:
             the main view alone); None: the checkpoint's.
         device: torch device (default: CUDA when present, else CPU).
@@ -630,7 +633,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
     # onnxruntime's threads sleep between frames (the Predictor's default spin=False): spinning, they take the cores
     # the preprocessing, the decoding and the reader and writer threads need
     predictor = _load_predictor(checkpoint, device, K, score_threshold, runtime, onnx, int(batch), placement, raw_sizes,
-                                far_view)  # a bad checkpoint fails here, before anything is written
+                                far_view, size_anchor)  # a bad checkpoint fails here, before anything is written
     tally = _Tally()
     written_calibs: set[str] = set()
     interrupted = False

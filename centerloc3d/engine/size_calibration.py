@@ -19,9 +19,13 @@ not their images), and writes a copy of the checkpoint whose
 ``eval.size_scale`` holds, per class with enough of both, the factors
 ``reference mean / detected mean`` of ``(l, w, h)`` (:func:`size_factors`).
 Every later ``predict``, ``eval`` and ``pseudo-label`` of that copy decodes
-each box of the class that much larger (or smaller), scaled about the centre
-of its bottom face (:func:`centerloc3d.decode.decode`); ``--raw-sizes``
-decodes the network's own sizes again. The frames measured should be other
+each box of the class that much larger (or smaller), and places it by
+``eval.size_anchor`` (:func:`centerloc3d.decode.decode`): by default its 2D
+centroid back-projected at the calibrated half height (the paper's eq. 6
+with the calibrated height, so a box calibrated taller stands nearer the
+camera), or, with ``--anchor bottom``, scaled about the centre of the
+bottom face where the network's box stood. ``--raw-sizes`` decodes the
+network's own sizes again. The frames measured should be other
 frames than those evaluated; the factors are read off the model's own
 detections, so no label of the measured frames is needed.
 """
@@ -31,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..constants import CLASS_NAMES
+from ..constants import CLASS_NAMES, SIZE_ANCHORS
 
 FACTOR_BOUNDS = (2.0 / 3.0, 1.5)  # a calibration outside this is a wrong reference, not a look: refused
 MIN_COUNT = 5  # least detections (and reference labels) of a class to calibrate it
@@ -124,18 +128,24 @@ def size_factors(detected: dict[str, np.ndarray], reference: dict[str, np.ndarra
 
 
 def calibrate_checkpoint(checkpoint, input_path, reference, out, calib=None, scene=None, ground=None,
-                         min_count: int = MIN_COUNT, progress: bool = True, score_threshold: float | None = None) -> dict:
+                         min_count: int = MIN_COUNT, progress: bool = True, score_threshold: float | None = None,
+                         anchor: str = "centroid") -> dict:
     """Write to ``out`` (atomically; it may be ``checkpoint`` itself) a copy of ``checkpoint`` whose
     ``eval.size_scale`` maps its sizes on the frames of ``input_path`` to those of the ``reference`` labels
     (:func:`detected_sizes`, :func:`reference_sizes`, :func:`size_factors`); returns the record it also keeps in the
-    checkpoint under ``size_calibration``: the frames, the reference, ``size_scale`` and the per-class table.
+    checkpoint under ``size_calibration``: the frames, the reference, ``size_scale``, ``anchor`` and the per-class
+    table.
 
     The measure is always of the network's own sizes, so calibrating a calibrated checkpoint again gives the same
     factors. No class calibrated (too few detections) leaves ``eval.size_scale`` None. ``score_threshold``: the
-    detections measured (default: the checkpoint's operating point, ``eval.predict_threshold``).
+    detections measured (default: the checkpoint's operating point, ``eval.predict_threshold``). ``anchor``: what the
+    calibration keeps of a decoded box (``eval.size_anchor``: ``'centroid'``, its 2D centroid, back-projected at the
+    calibrated half height, or ``'bottom'``, its bottom face's centre; :func:`centerloc3d.decode.decode`).
     """
     from .checkpoint import load_checkpoint, save_checkpoint
 
+    if anchor not in SIZE_ANCHORS:
+        raise ValueError(f"anchor must be one of {', '.join(SIZE_ANCHORS)}, got {anchor!r}")
     reference_dims = reference_sizes(reference)  # a bad reference fails before the frames are run
     # (the Predictor refuses a file that is not a training checkpoint)
     detected, frames = detected_sizes(checkpoint, input_path, calib=calib, scene=scene, ground=ground, progress=progress,
@@ -143,9 +153,10 @@ def calibrate_checkpoint(checkpoint, input_path, reference, out, calib=None, sce
     size_scale, table = size_factors(detected, reference_dims, min_count=min_count)
     state = load_checkpoint(checkpoint)  # all of it (optimiser state included): the copy is a whole checkpoint
     record = {"frames": str(input_path), "n_frames": frames, "reference": str(reference), "min_count": int(min_count),
-              "score_threshold": score_threshold,
+              "score_threshold": score_threshold, "anchor": anchor,
               "size_scale": size_scale or None, "classes": table}
     state["config"].setdefault("eval", {})["size_scale"] = size_scale or None
+    state["config"]["eval"]["size_anchor"] = anchor
     state["size_calibration"] = record
     save_checkpoint(out, state)
     return record

@@ -491,7 +491,7 @@ class Trainer:
             dets = decode({k: v.float() for k, v in out.items()}, targets["P"], torch.eye(3).expand(n, 3, 3),
                           K=self.cfg.eval.K, score_threshold=self.cfg.eval.score_threshold,
                           one_class_per_peak=self.cfg.eval.one_class_per_peak, placement=self.cfg.eval.placement,
-                          size_scale=size_scale_matrix(self.cfg.eval.size_scale))
+                          size_scale=size_scale_matrix(self.cfg.eval.size_scale), size_anchor=self.cfg.eval.size_anchor)
         self.model.train()
         for i in range(n):
             picture = draw_prediction_vs_truth(images[i], targets, i, dets[i], self.cfg.data.input_size)

@@ -9,6 +9,7 @@ import torch
 
 from centerloc3d.config_schema import ConfigError
 from centerloc3d.engine.size_calibration import reference_sizes, size_factors
+from centerloc3d.scene import load_scene
 
 
 def test_factors_worked_by_hand():
@@ -101,17 +102,33 @@ def test_the_command_writes_a_checkpoint_whose_sizes_match_the_reference(one_ste
     assert calibrated["size_calibration"]["classes"]["Car"]["detected"] == len(dims["Car"])
     for k in state["model"]:  # the same network
         assert torch.equal(calibrated["model"][k], state["model"][k])
-    # its predictions: each car that much larger, standing where it stood; --raw-sizes gives the network's again
-    got = tmp_path / "got"
-    assert main(["predict", "--checkpoint", str(out), "--scene", str(scene), str(frames), "--out", str(got),
-                 "--quiet"]) == 0
-    _, rows = _dims_by_class(got / "detections.jsonl")
-    assert [(r["frame"], r["type"]) for r in rows] == [(r["frame"], r["type"]) for r in raw_rows]
-    for r, q in zip(rows, raw_rows):
-        f = wanted if r["type"] == "Car" else np.ones(3)
-        np.testing.assert_allclose(r["dims"], np.array(q["dims"]) * f, rtol=1e-6)
-        np.testing.assert_allclose(r["center3d"][:2], q["center3d"][:2], atol=1e-6)
-        assert r["center3d"][2] == pytest.approx(r["dims"][2] / 2, rel=1e-6)
+    assert calibrated["config"]["eval"]["size_anchor"] == "centroid" == calibrated["size_calibration"]["anchor"]
+    # its predictions: each car that much larger, its 2D centroid where the network put it and its centre on that
+    # ray at the new half height (0.9 of the height: farther from the camera); with --anchor bottom, standing where
+    # it stood; --raw-sizes gives the network's again
+    bottom = tmp_path / "bottom.pt"
+    assert main(["calibrate-sizes", "--checkpoint", str(model), "--scene", str(scene), str(frames),
+                 "--reference", str(reference), "--out", str(bottom), "--anchor", "bottom", "--quiet"]) == 0
+    assert load_checkpoint(bottom)["config"]["eval"]["size_anchor"] == "bottom"
+    camera = load_scene(scene).camera_model().center
+    for checkpoint, name in ((out, "got"), (bottom, "got_bottom")):
+        assert main(["predict", "--checkpoint", str(checkpoint), "--scene", str(scene), str(frames), "--out",
+                     str(tmp_path / name), "--quiet"]) == 0
+        _, rows = _dims_by_class(tmp_path / name / "detections.jsonl")
+        assert [(r["frame"], r["type"]) for r in rows] == [(r["frame"], r["type"]) for r in raw_rows]
+        for r, q in zip(rows, raw_rows):
+            car = r["type"] == "Car"
+            np.testing.assert_allclose(r["dims"], np.array(q["dims"]) * (wanted if car else np.ones(3)), rtol=1e-6)
+            assert r["center3d"][2] == pytest.approx(r["dims"][2] / 2, rel=1e-6)
+            if checkpoint == bottom or not car:
+                np.testing.assert_allclose(r["center3d"][:2], q["center3d"][:2], atol=1e-6)
+                continue
+            np.testing.assert_allclose(r["centroid2d"], q["centroid2d"], atol=1e-4)
+            # the camera, the old centre and the new one on one ray: each point's drop below the camera scales its
+            # offset from the camera's foot
+            old, new = np.asarray(q["center3d"]) - camera, np.asarray(r["center3d"]) - camera
+            np.testing.assert_allclose(new, old * new[2] / old[2], rtol=1e-6, atol=1e-6)
+            assert np.hypot(*new[:2]) > np.hypot(*old[:2])  # calibrated lower: farther along its ray
     again = tmp_path / "again"
     assert main(["predict", "--checkpoint", str(out), "--scene", str(scene), str(frames), "--out", str(again),
                  "--raw-sizes", "--quiet"]) == 0
