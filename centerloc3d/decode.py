@@ -33,7 +33,8 @@ import torch
 import torch.nn.functional as F
 
 from .constants import CLASS_NAMES, OUTPUT_STRIDE, PLACEMENTS, SIZE_ANCHORS
-from .geometry import backproject_points, box_2d, box_vertices, perspective_from_center, project_points, projected_center
+from .geometry import (backproject_points, box_2d, box_vertices, perspective_from_center, project_points,
+                       projected_center, scale_boxes)
 from .io.svld3d import Annotation, ObjectLabel
 from .losses.regression import gather_feature
 
@@ -183,12 +184,7 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
         factors = torch.as_tensor(np.asarray(size_scale, dtype=np.float64), device=dev)
         if factors.shape != (c, 3):
             raise ValueError(f"decode: size_scale must be ({c}, 3) factors (one row per class), got {tuple(factors.shape)}")
-        dims = dims * factors[cls]
-        if size_anchor == "centroid":
-            center3d, depth = backproject_points(P, centroid_in, dims[..., 2] / 2.0, return_depth=True)
-        else:
-            center3d = torch.cat([center3d[..., :2], dims[..., 2:] / 2.0], -1)
-            centroid_in = project_points(P, center3d)
+        center3d, dims, centroid_in, depth = scale_boxes(P, centroid_in, center3d, dims, factors[cls], size_anchor)
 
     A_inv = torch.linalg.inv(A)
     centroid = _apply_homography(A_inv, centroid_in)

@@ -12,6 +12,7 @@ from .boxes import (
     perspective_sign,
     project_box,
     projected_center,
+    scale_boxes,
 )
 from .camera import CameraModel, angles_from_rotation, as_camera, road_vanishing_point_angles, rotation_matrix
 from .projection import array_module, backproject_points, project_points, transform_projection
@@ -20,6 +21,6 @@ __all__ = [
     "CameraModel", "rotation_matrix", "angles_from_rotation", "as_camera", "road_vanishing_point_angles",
     "project_points", "backproject_points", "transform_projection", "array_module",
     "box_vertices", "box_from_base_point", "boxes_from_vertices", "box_2d", "bottom_center_2d", "projected_center",
-    "box_corners_bev", "perspective_from_center", "perspective_sign", "project_box",
+    "box_corners_bev", "perspective_from_center", "perspective_sign", "project_box", "scale_boxes",
     "normalize_yaw", "PERSPECTIVES",
 ]

@@ -237,6 +237,37 @@ def projected_center(camera, vertices) -> np.ndarray:
     return project_points(P, v.mean(-2)[..., None, :])[..., 0, :]
 
 
+def scale_boxes(P, centroid2d, center, dims, factors, anchor: str = "centroid"):
+    """Boxes standing on the road (centre at z = h / 2) scaled by ``factors``, placed by ``anchor`` (a size
+    calibration, :mod:`centerloc3d.decode`). Duck-typed over NumPy / torch.
+
+    Args:
+        P: ``(..., 3, 4)`` world-to-image matrix.
+        centroid2d: ``(..., N, 2)`` the image of each box's centre (px).
+        center: ``(..., N, 3)`` the boxes' centres (m).
+        dims: ``(..., N, 3)`` their ``(l, w, h)`` (m).
+        factors: ``(..., N, 3)`` multipliers of ``(l, w, h)``.
+        anchor: ``'centroid'``: the image of the centre stays, the centre is ``centroid2d`` back-projected at the
+            new h / 2 (eq. 6; a box made taller moves toward the camera along that ray); ``'bottom'``: the bottom
+            face's centre stays (x, y kept, z = the new h / 2).
+
+    Returns:
+        ``(center (..., N, 3), dims (..., N, 3), centroid2d (..., N, 2), depth (..., N))``: the new boxes, the image
+        of their centres and its projective depth (``<= 0``: at or beyond the horizon).
+    """
+    xp = array_module(dims)
+    dims = dims * factors
+    if anchor == "centroid":
+        center, depth = backproject_points(P, centroid2d, dims[..., 2] / 2.0, return_depth=True)
+        return center, dims, centroid2d, depth
+    if anchor != "bottom":
+        raise ValueError(f"scale_boxes: anchor must be 'centroid' or 'bottom', got {anchor!r}")
+    cat = np.concatenate if xp is np else xp.cat
+    center = cat([center[..., :2], dims[..., 2:] / 2.0], -1)
+    centroid2d, depth = project_points(P, center, return_depth=True)
+    return center, dims, centroid2d, depth
+
+
 def project_box(camera, vertices) -> np.ndarray:
     """Project ``(..., 8, 3)`` vertices with a camera or matrix -> ``(..., 8, 2)`` pixels."""
     P = getattr(camera, "P", camera)

@@ -1,0 +1,75 @@
+"""Which size-calibration anchor puts image-sized boxes where a camera's official labels are: a label-only check.
+
+An official SVLD-3D label holds two things drawn on the same car: the rectangle
+around it (``bbox2d``) and the 3D box LabelImg-3D fitted to it (its centroid,
+vertices and size). On scene A's camera the fitted boxes are bigger than the
+cars look under the calibration (docs/synthetic_to_real.md, "Sizes calibrated
+to the camera"), and a network trained on synthetic frames decodes a real car
+about as big as it looks: as big as its rectangle lifted with ``fit_scale``
+(:func:`centerloc3d.annotate.lift.lift_frame`). ``centerloc3d calibrate-sizes``
+maps the decoded sizes to the labels' mean; where the calibrated box then
+stands is ``eval.size_anchor`` (:func:`centerloc3d.geometry.scale_boxes`).
+
+:func:`anchor_check` runs that chain on the labels alone, no image and no
+network: each car's rectangle lifted (the stand-in for a decoded box), its
+size calibrated with the factors ``mean(labels) / mean(lifted)``, placed by
+each anchor, and compared with the car's own label (3D IoU, offset along the
+road). ``scripts/size_anchor.py`` prints it for an official list.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..constants import SIZE_ANCHORS
+
+
+def label_boxes(camera, objects) -> np.ndarray:
+    """``(N, 7)`` boxes ``(x, y, z, l, w, h, yaw)`` of labels: from their ``vertex3d`` where they have it, else
+    (official lists) their 2D centroid back-projected at half their height (eq. 6), road-aligned (yaw 0)."""
+    from ..geometry import boxes_from_vertices
+
+    rows = []
+    for o in objects:
+        if o.vertex3d is not None:
+            rows.append(boxes_from_vertices(np.asarray(o.vertex3d, dtype=np.float64)[None])[0])
+            continue
+        l, w, h = (float(d) for d in o.dims)
+        centre = camera.backproject(np.asarray(o.centroid2d, dtype=np.float64)[None], h / 2.0)[0]
+        rows.append(np.array([*centre, l, w, h, 0.0]))
+    return np.stack(rows) if rows else np.zeros((0, 7))
+
+
+def anchor_check(camera, objects, vehicle_type: str = "Car") -> dict:
+    """The calibration chain on the labels of ``objects`` (one camera's :class:`~centerloc3d.io.svld3d.ObjectLabel`)
+    of ``vehicle_type``.
+
+    Returns ``{"range_m": (N,) distance of each label from the camera's foot (m), "labels": (N, 7) their boxes,
+    "lifted": (N, 7) their rectangles lifted with fit_scale, "factors": (3,) (l, w, h) mean(labels) / mean(lifted),
+    "raw" and each anchor of SIZE_ANCHORS: {"boxes": (N, 7), "iou": (N,) 3D IoU with the label, "along_m": (N,)
+    centre minus the label's along the road (y, m)}}``. Raises ValueError without a label of the type.
+    """
+    from ..geometry import boxes_from_vertices, project_points, scale_boxes
+    from ..metrics.iou import iou3d
+    from .lift import lift_frame
+
+    chosen = [o for o in objects if o.type == vehicle_type]
+    if not chosen:
+        raise ValueError(f"no {vehicle_type} label to check")
+    labels = label_boxes(camera, chosen)
+    rects = [(x, y, x + w, y + h) for x, y, w, h in (np.asarray(o.bbox2d, dtype=np.float64) for o in chosen)]
+    lifted_labels = lift_frame(camera, rects, [vehicle_type] * len(rects), fit_scale=True)
+    lifted = boxes_from_vertices(np.stack([o.vertex3d for o in lifted_labels]))
+    factors = labels[:, 3:6].mean(0) / lifted[:, 3:6].mean(0)
+
+    def scored(boxes):
+        return {"boxes": boxes, "iou": np.diag(iou3d(boxes, labels)), "along_m": boxes[:, 1] - labels[:, 1]}
+
+    foot = camera.center[:2]
+    out = {"range_m": np.hypot(*(labels[:, :2] - foot).T), "labels": labels, "lifted": lifted, "factors": factors,
+           "raw": scored(lifted)}
+    centroid2d = project_points(camera.P, lifted[:, :3])
+    for anchor in SIZE_ANCHORS:
+        centre, dims, _, _ = scale_boxes(camera.P, centroid2d, lifted[:, :3], lifted[:, 3:6],
+                                         np.broadcast_to(factors, lifted[:, 3:6].shape), anchor)
+        out[anchor] = scored(np.concatenate([centre, dims, lifted[:, 6:]], 1))
+    return out
