@@ -268,3 +268,32 @@ def test_reference_label_veh_loc_2d_is_the_projected_box_centre(reference_label)
     # LabelImg-3D writes veh_loc_2d as the projection of the 3D box centre, rounded to whole pixels
     obj, cam = reference_label
     assert np.linalg.norm(projected_center(cam, obj.vertex3d) - obj.centroid2d) < 1.2
+
+
+def test_scale_boxes_keeps_the_centroid_or_the_bottom_numpy_and_torch_alike():
+    import torch
+
+    from centerloc3d.geometry import CameraModel, scale_boxes
+
+    cam = CameraModel(2878.13, 0.17874, 0.26604, 10.11908, (1920, 1080))
+    centre = np.array([[12.0, 40.0, 0.7], [20.0, 110.0, 0.65]])
+    dims = np.array([[4.0, 1.6, 1.4], [3.6, 1.5, 1.3]])
+    factors = np.array([[1.0, 1.1, 1.2], [0.9, 1.0, 1.1]])
+    uv = cam.project(centre)
+    c, d, uv2, depth = scale_boxes(cam.P, uv, centre, dims, factors, "centroid")
+    np.testing.assert_allclose(d, dims * factors)
+    np.testing.assert_allclose(c[:, 2], d[:, 2] / 2)
+    np.testing.assert_allclose(cam.project(c), uv, atol=1e-9)  # the same image point, at the new half height
+    assert np.all(depth > 0) and np.all(np.hypot(*c[:, :2].T) < np.hypot(*centre[:, :2].T))  # taller: nearer
+    b, _, uvb, _ = scale_boxes(cam.P, uv, centre, dims, factors, "bottom")
+    np.testing.assert_allclose(b[:, :2], centre[:, :2])
+    np.testing.assert_allclose(b[:, 2], d[:, 2] / 2)
+    np.testing.assert_allclose(uvb, cam.project(b), atol=1e-9)
+    for anchor in ("centroid", "bottom"):
+        t = scale_boxes(torch.tensor(cam.P), torch.tensor(uv), torch.tensor(centre), torch.tensor(dims),
+                        torch.tensor(factors), anchor)
+        n = scale_boxes(cam.P, uv, centre, dims, factors, anchor)
+        for a, e in zip(t, n):
+            np.testing.assert_allclose(a.numpy(), e, rtol=1e-12, atol=1e-9)
+    with pytest.raises(ValueError, match="anchor must be 'centroid' or 'bottom'"):
+        scale_boxes(cam.P, uv, centre, dims, factors, "top")
