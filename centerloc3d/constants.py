@@ -10,8 +10,8 @@
 - :data:`PLACEMENTS`: where a decoded box stands (``eval.placement``, ``--placement``): ``centroid`` (the
   paper's) or ``base`` (the optional base head's point on the road; :mod:`centerloc3d.decode`).
 - :data:`SIZE_ANCHORS`: what a size calibration keeps of a decoded box (``eval.size_anchor``,
-  ``--size-anchor``): ``centroid`` (its 2D centroid, re-placed at the calibrated height; the default) or
-  ``bottom`` (its bottom face's centre; :mod:`centerloc3d.decode`).
+  ``--size-anchor``): ``bottom`` (its bottom face's centre; the default) or ``centroid`` (its 2D centroid,
+  re-placed at the calibrated height; :mod:`centerloc3d.decode`).
 - :data:`TYPE_COLORS`: the drawing colour of each vehicle type (RGB, 0-255),
   :data:`OTHER_TYPE_COLOR` for any other type: the boxes drawn over images
   (:mod:`centerloc3d.viz`) and the report and top-view plots
@@ -25,7 +25,7 @@ CLASS_NAMES: tuple[str, ...] = ("Car", "Truck", "Bus")
 OUTPUT_STRIDE: int = 4
 VEHICLE_STYLES: tuple[str, ...] = ("box", "shaped", "detailed")
 PLACEMENTS: tuple[str, ...] = ("centroid", "base")
-SIZE_ANCHORS: tuple[str, ...] = ("centroid", "bottom")
+SIZE_ANCHORS: tuple[str, ...] = ("bottom", "centroid")
 TYPE_COLORS: dict[str, tuple[int, int, int]] = {"Car": (0, 200, 255), "Truck": (255, 120, 0), "Bus": (60, 220, 60)}
 OTHER_TYPE_COLOR: tuple[int, int, int] = (255, 255, 0)
 

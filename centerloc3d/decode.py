@@ -16,12 +16,12 @@ at z = h / 2, a height error dh moves a box along the road by about
 
 ``size_scale`` (a camera's size calibration, ``eval.size_scale``; not the
 paper's): each class's decoded ``(l, w, h)`` times its factors. With
-``size_anchor='centroid'`` (the default) the 2D centroid stays put and is
-back-projected at the calibrated h / 2: eq. 6 with the calibrated height,
-so a box calibrated taller stands nearer the camera, by the same
-(dh / 2) y / (H - h / 2) as above. With ``size_anchor='bottom'`` the box is
-scaled about the centre of its bottom face instead (where the short box
-stood on the road stays put, its centre rises to the new h / 2). See
+``size_anchor='bottom'`` (the default) the box is scaled about the centre of
+its bottom face (where it stands on the road stays put, its centre rises to
+the new h / 2). With ``size_anchor='centroid'`` its 2D centroid stays put
+and is back-projected at the calibrated h / 2 instead: eq. 6 with the
+calibrated height, so a box calibrated taller stands nearer the camera, by
+the same (dh / 2) y / (H - h / 2) as above. See
 :mod:`centerloc3d.engine.size_calibration`.
 """
 from __future__ import annotations
@@ -93,7 +93,7 @@ def _apply_homography(A: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
 def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 0.1,
            class_names=CLASS_NAMES, stride: int = STRIDE, min_dim: float = 1e-2,
            drop_above_horizon: bool = True, one_class_per_peak: bool = False,
-           placement: str = "centroid", size_scale=None, size_anchor: str = "centroid") -> list[Detections]:
+           placement: str = "centroid", size_scale=None, size_anchor: str = "bottom") -> list[Detections]:
     """Decode a batch of head outputs into per-image detections in original-image pixels.
 
     Args:
@@ -122,8 +122,8 @@ def decode(outputs, P_input, A_to_input, K: int = 100, score_threshold: float = 
             ``base`` output). Either way ``centroid2d`` is the projection of the returned centre.
         size_scale: ``(C, 3)`` multipliers of the decoded ``(l, w, h)`` per class (:func:`size_scale_matrix`), applied
             after the placement, or None.
-        size_anchor: what ``size_scale`` keeps of each box: ``'centroid'``, its 2D centroid (back-projected again
-            at the new h / 2), or ``'bottom'``, its bottom face's centre (x, y kept, z = the new h / 2).
+        size_anchor: what ``size_scale`` keeps of each box: ``'bottom'``, its bottom face's centre (x, y kept,
+            z = the new h / 2), or ``'centroid'``, its 2D centroid (back-projected again at the new h / 2).
 
     Returns:
         One :class:`Detections` per image, sorted by descending score.

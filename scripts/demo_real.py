@@ -167,8 +167,9 @@ def unlabelled_input() -> Path:
 def calibrate_sizes(bindir: Path, checkpoint: Path) -> None:
     """Calibrate ``checkpoint``'s sizes in place (``centerloc3d calibrate-sizes``): its mean decoded size per class on
     the unlabelled real frames mapped to the mean size of the official labels of OFFICIAL_EXCERPT (five other frames
-    of the camera; only their sizes are read), each box re-placed from its 2D centroid at the calibrated half height
-    (``--anchor centroid``, the default). The labelled real frame is not measured."""
+    of the camera; only their sizes are read), each box scaled about its bottom face's centre (``--anchor bottom``,
+    the default; docs/synthetic_to_real.md, "The calibrated box placed from its centroid"). The labelled real frame is
+    not measured."""
     sh(bindir / "centerloc3d", "calibrate-sizes", "--checkpoint", checkpoint, "--calib", official_calibration(),
        unlabelled_input(), "--reference", OFFICIAL_EXCERPT, "--out", checkpoint, "--quiet")
 

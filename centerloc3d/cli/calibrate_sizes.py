@@ -22,11 +22,11 @@ def add_parser(sub) -> None:
                    help=f"least detections and reference labels of a class to calibrate it (default {MIN_COUNT})")
     p.add_argument("--score-threshold", type=float, default=None,
                    help="the detections measured (default: the checkpoint's operating point, eval.predict_threshold)")
-    p.add_argument("--anchor", choices=SIZE_ANCHORS, default="centroid",
-                   help="what the calibration keeps of a decoded box (eval.size_anchor): centroid (its 2D centroid, "
-                        "back-projected again at the calibrated half height: the paper's eq. 6 with the calibrated "
-                        "height; the default) or bottom (its bottom face's centre: the box grows upwards where the "
-                        "network's box stood)")
+    p.add_argument("--anchor", choices=SIZE_ANCHORS, default="bottom",
+                   help="what the calibration keeps of a decoded box (eval.size_anchor): bottom (its bottom face's "
+                        "centre: the box grows upwards where the network's box stood; the default) or centroid (its 2D "
+                        "centroid, back-projected again at the calibrated half height: the paper's eq. 6 with the "
+                        "calibrated height)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

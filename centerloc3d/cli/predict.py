@@ -47,8 +47,8 @@ def add_decoding_arguments(p) -> None:
                    help="the network's own sizes, without the checkpoint's size calibration (eval.size_scale, written "
                         "by 'centerloc3d calibrate-sizes')")
     p.add_argument("--size-anchor", choices=SIZE_ANCHORS, default=None,
-                   help="what the size calibration keeps of a box: centroid (its 2D centroid, back-projected at the "
-                        "calibrated half height) or bottom (its bottom face's centre); default: the checkpoint's "
+                   help="what the size calibration keeps of a box: bottom (its bottom face's centre) or centroid (its "
+                        "2D centroid, back-projected at the calibrated half height); default: the checkpoint's "
                         "(eval.size_anchor)")
     p.add_argument("--far-view", type=far_view_argument, default=None, metavar="JSON|none",
                    help="the zoomed second view of the image's far part (eval.far_view): 'none' for the main view "

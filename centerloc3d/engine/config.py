@@ -139,10 +139,10 @@ class EvalSection:
         choices=CLASS_NAMES, ge=0.5, le=2.0, length=3, doc=(
             "a camera's size calibration: {class: [l, w, h] factors} applied to the decoded sizes, the box placed "
             "by size_anchor (written by 'centerloc3d calibrate-sizes'; None: the network's sizes)")))
-    size_anchor: str = field(default="centroid", metadata=spec(choices=SIZE_ANCHORS, doc=(
-        "what size_scale keeps of a decoded box: centroid (its 2D centroid, back-projected again at the calibrated "
-        "half height: eq. 6 with the calibrated height) or bottom (its bottom face's centre: the box grows upwards "
-        "where the network's box stood)")))
+    size_anchor: str = field(default="bottom", metadata=spec(choices=SIZE_ANCHORS, doc=(
+        "what size_scale keeps of a decoded box: bottom (its bottom face's centre: the box grows upwards where the "
+        "network's box stood) or centroid (its 2D centroid, back-projected again at the calibrated half height: "
+        "eq. 6 with the calibrated height)")))
     far_view: dict[str, Any] | None = field(default=None, metadata=spec(doc=(
         "a zoomed second view of the far road: {crop: [left, top, right, bottom] fractions of the image, from_m, "
         "margin_m (5), overlap_iou (0.1)}; the network also runs on that window resized to the input size, and its "

@@ -54,7 +54,7 @@ class Predictor:
         crop: ``(left, top, right, bottom)`` fractions of each image kept before the resize (as in training), or None.
         K, score_threshold, one_class_per_peak, placement: decoding settings (see :func:`~centerloc3d.decode.decode`).
         size_scale: ``{class: (l, w, h) factors}``, the camera's size calibration (``eval.size_scale``), or None.
-        size_anchor: what the size calibration keeps of a box, ``'centroid'`` or ``'bottom'`` (``eval.size_anchor``).
+        size_anchor: what the size calibration keeps of a box, ``'bottom'`` or ``'centroid'`` (``eval.size_anchor``).
         far_view: a :class:`~centerloc3d.engine.far_view.FarView` or its ``eval.far_view`` mapping: the network also
             runs on that window of each image and its detections replace the main view's far ones; None or False: one view.
         channels_last: run in channels-last memory format (faster on CPU).
@@ -73,7 +73,7 @@ class Predictor:
     one_class_per_peak: bool = False
     placement: str = "centroid"
     size_scale: dict | None = None
-    size_anchor: str = "centroid"
+    size_anchor: str = "bottom"
     far_view: FarView | None = None
     channels_last: bool = True
     runner: object = None
@@ -109,7 +109,7 @@ class Predictor:
                   one_class_per_peak=bool(ev.get("one_class_per_peak", False)),
                   placement=ev.get("placement", "centroid"),
                   size_scale=None if raw_sizes else ev.get("size_scale"),
-                  size_anchor=ev.get("size_anchor", "centroid"),
+                  size_anchor=ev.get("size_anchor", "bottom"),
                   far_view=ev.get("far_view"))
         kw.update({k: v for k, v in overrides.items() if v is not None})
         if runtime == "onnxruntime":

@@ -20,12 +20,13 @@ not their images), and writes a copy of the checkpoint whose
 ``reference mean / detected mean`` of ``(l, w, h)`` (:func:`size_factors`).
 Every later ``predict``, ``eval`` and ``pseudo-label`` of that copy decodes
 each box of the class that much larger (or smaller), and places it by
-``eval.size_anchor`` (:func:`centerloc3d.decode.decode`): by default its 2D
-centroid back-projected at the calibrated half height (the paper's eq. 6
-with the calibrated height, so a box calibrated taller stands nearer the
-camera), or, with ``--anchor bottom``, scaled about the centre of the
-bottom face where the network's box stood. ``--raw-sizes`` decodes the
-network's own sizes again. The frames measured should be other
+``eval.size_anchor`` (:func:`centerloc3d.decode.decode`): by default scaled
+about the centre of its bottom face, where the network's box stood, or,
+with ``--anchor centroid``, its 2D centroid back-projected at the calibrated
+half height (the paper's eq. 6 with the calibrated height, so a box
+calibrated taller stands nearer the camera; measured on scene A's real
+frames in docs/synthetic_to_real.md, "The calibrated box placed from its
+centroid"). ``--raw-sizes`` decodes the network's own sizes again. The frames measured should be other
 frames than those evaluated; the factors are read off the model's own
 detections, so no label of the measured frames is needed.
 """
@@ -129,7 +130,7 @@ def size_factors(detected: dict[str, np.ndarray], reference: dict[str, np.ndarra
 
 def calibrate_checkpoint(checkpoint, input_path, reference, out, calib=None, scene=None, ground=None,
                          min_count: int = MIN_COUNT, progress: bool = True, score_threshold: float | None = None,
-                         anchor: str = "centroid") -> dict:
+                         anchor: str = "bottom") -> dict:
     """Write to ``out`` (atomically; it may be ``checkpoint`` itself) a copy of ``checkpoint`` whose
     ``eval.size_scale`` maps its sizes on the frames of ``input_path`` to those of the ``reference`` labels
     (:func:`detected_sizes`, :func:`reference_sizes`, :func:`size_factors`); returns the record it also keeps in the
@@ -139,8 +140,8 @@ def calibrate_checkpoint(checkpoint, input_path, reference, out, calib=None, sce
     The measure is always of the network's own sizes, so calibrating a calibrated checkpoint again gives the same
     factors. No class calibrated (too few detections) leaves ``eval.size_scale`` None. ``score_threshold``: the
     detections measured (default: the checkpoint's operating point, ``eval.predict_threshold``). ``anchor``: what the
-    calibration keeps of a decoded box (``eval.size_anchor``: ``'centroid'``, its 2D centroid, back-projected at the
-    calibrated half height, or ``'bottom'``, its bottom face's centre; :func:`centerloc3d.decode.decode`).
+    calibration keeps of a decoded box (``eval.size_anchor``: ``'bottom'``, its bottom face's centre, or
+    ``'centroid'``, its 2D centroid, back-projected at the calibrated half height; :func:`centerloc3d.decode.decode`).
     """
     from .checkpoint import load_checkpoint, save_checkpoint
 

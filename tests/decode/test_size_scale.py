@@ -69,7 +69,7 @@ def test_centroid_anchor_recovers_the_boxes_of_a_network_whose_heights_are_short
         expected = ground * (H - 0.4 * h) / (H - 0.5 * h)
         assert np.hypot(*(c[:2] - cam_xy)) == pytest.approx(expected, rel=1e-5)
         assert c[2] == pytest.approx(h / 2, rel=1e-6)
-    with pytest.raises(ValueError, match="size_anchor must be one of centroid, bottom"):
+    with pytest.raises(ValueError, match="size_anchor must be one of bottom, centroid"):
         dec(out, size_scale=factors, size_anchor="top")
     # without a calibration the anchor changes nothing
     np.testing.assert_allclose(dec(out, size_anchor="centroid").center3d, dec(out).center3d)

@@ -102,16 +102,16 @@ def test_the_command_writes_a_checkpoint_whose_sizes_match_the_reference(one_ste
     assert calibrated["size_calibration"]["classes"]["Car"]["detected"] == len(dims["Car"])
     for k in state["model"]:  # the same network
         assert torch.equal(calibrated["model"][k], state["model"][k])
-    assert calibrated["config"]["eval"]["size_anchor"] == "centroid" == calibrated["size_calibration"]["anchor"]
-    # its predictions: each car that much larger, its 2D centroid where the network put it and its centre on that
-    # ray at the new half height (0.9 of the height: farther from the camera); with --anchor bottom, standing where
-    # it stood; --raw-sizes gives the network's again
-    bottom = tmp_path / "bottom.pt"
+    assert calibrated["config"]["eval"]["size_anchor"] == "bottom" == calibrated["size_calibration"]["anchor"]
+    # its predictions: each car that much larger, standing where it stood; with --anchor centroid, its 2D centroid
+    # where the network put it and its centre on that ray at the new half height (0.9 of the height: farther from
+    # the camera); --raw-sizes gives the network's again
+    centroid = tmp_path / "centroid.pt"
     assert main(["calibrate-sizes", "--checkpoint", str(model), "--scene", str(scene), str(frames),
-                 "--reference", str(reference), "--out", str(bottom), "--anchor", "bottom", "--quiet"]) == 0
-    assert load_checkpoint(bottom)["config"]["eval"]["size_anchor"] == "bottom"
+                 "--reference", str(reference), "--out", str(centroid), "--anchor", "centroid", "--quiet"]) == 0
+    assert load_checkpoint(centroid)["config"]["eval"]["size_anchor"] == "centroid"
     camera = load_scene(scene).camera_model().center
-    for checkpoint, name in ((out, "got"), (bottom, "got_bottom")):
+    for checkpoint, name in ((out, "got"), (centroid, "got_centroid")):
         assert main(["predict", "--checkpoint", str(checkpoint), "--scene", str(scene), str(frames), "--out",
                      str(tmp_path / name), "--quiet"]) == 0
         _, rows = _dims_by_class(tmp_path / name / "detections.jsonl")
@@ -120,7 +120,7 @@ def test_the_command_writes_a_checkpoint_whose_sizes_match_the_reference(one_ste
             car = r["type"] == "Car"
             np.testing.assert_allclose(r["dims"], np.array(q["dims"]) * (wanted if car else np.ones(3)), rtol=1e-6)
             assert r["center3d"][2] == pytest.approx(r["dims"][2] / 2, rel=1e-6)
-            if checkpoint == bottom or not car:
+            if checkpoint == out or not car:
                 np.testing.assert_allclose(r["center3d"][:2], q["center3d"][:2], atol=1e-6)
                 continue
             np.testing.assert_allclose(r["centroid2d"], q["centroid2d"], atol=1e-4)
