@@ -3,7 +3,7 @@ centre of the bottom face (``size_anchor='bottom'``) or re-placed from the 2D ce
 (``'centroid'``), on exact head maps of scene A's camera (those of test_base_placement.py)."""
 import numpy as np
 import pytest
-from test_base_placement import BOXES, CAMERA, _decode, _outputs, _projected
+from test_base_placement import BOXES, CAMERA, _decode, _outputs
 
 from centerloc3d.decode import size_scale_matrix
 

@@ -133,16 +133,24 @@ def test_the_command_writes_a_checkpoint_whose_sizes_match_the_reference(one_ste
     assert main(["predict", "--checkpoint", str(out), "--scene", str(scene), str(frames), "--out", str(again),
                  "--raw-sizes", "--quiet"]) == 0
     assert (again / "detections.jsonl").read_text() == (raw / "detections.jsonl").read_text()
+    # --size-anchor decodes a calibrated checkpoint the other way: the bottom-anchored one as the centroid one
+    other = tmp_path / "other"
+    assert main(["predict", "--checkpoint", str(out), "--scene", str(scene), str(frames), "--out", str(other),
+                 "--size-anchor", "centroid", "--quiet"]) == 0
+    assert (other / "detections.jsonl").read_text() == (tmp_path / "got_centroid" / "detections.jsonl").read_text()
     # calibrating the calibrated checkpoint in place measures the network's own sizes: the same factors
     assert main(["calibrate-sizes", "--checkpoint", str(out), "--scene", str(scene), str(frames),
                  "--reference", str(reference), "--out", str(out), "--quiet"]) == 0
     np.testing.assert_allclose(load_checkpoint(out)["config"]["eval"]["size_scale"]["Car"], wanted, rtol=1e-9)
-    # eval records the calibration it decoded with, or none with --raw-sizes
-    for extra, expected in (([], list(wanted)), (["--raw-sizes"], None)):
+    # eval records the calibration it decoded with, or none with --raw-sizes, and the anchor
+    for extra, expected, anchor in (([], list(wanted), "bottom"), (["--raw-sizes"], None, "bottom"),
+                                    (["--size-anchor", "centroid"], list(wanted), "centroid")):
         folder = tmp_path / f"eval{len(extra)}"
         assert main(["eval", "--checkpoint", str(out), "--data", str(root), "--split", "all", "--region", "60", "25",
                      "--out", str(folder), "--quiet", *extra]) == 0
-        recorded = json.loads((folder / "metrics.json").read_text())["settings"]["size_scale"]
+        settings = json.loads((folder / "metrics.json").read_text())["settings"]
+        recorded = settings["size_scale"]
+        assert settings["size_anchor"] == anchor
         if expected is None:
             assert recorded is None
         else:
