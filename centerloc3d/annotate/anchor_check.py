@@ -24,19 +24,14 @@ from ..constants import SIZE_ANCHORS
 
 
 def label_boxes(camera, objects) -> np.ndarray:
-    """``(N, 7)`` boxes ``(x, y, z, l, w, h, yaw)`` of labels: from their ``vertex3d`` where they have it, else
-    (official lists) their 2D centroid back-projected at half their height (eq. 6), road-aligned (yaw 0)."""
-    from ..geometry import boxes_from_vertices
+    """``(N, 7)`` boxes ``(x, y, z, l, w, h, yaw)`` of labels, as the evaluation takes them
+    (:func:`centerloc3d.engine.evaluate.truth_of`): their ``vertex3d`` where they have it, else (official lists) the
+    box built on their base point (:func:`~centerloc3d.geometry.box_from_base_point`)."""
+    from ..geometry import box_from_base_point, boxes_from_vertices
 
-    rows = []
-    for o in objects:
-        if o.vertex3d is not None:
-            rows.append(boxes_from_vertices(np.asarray(o.vertex3d, dtype=np.float64)[None])[0])
-            continue
-        l, w, h = (float(d) for d in o.dims)
-        centre = camera.backproject(np.asarray(o.centroid2d, dtype=np.float64)[None], h / 2.0)[0]
-        rows.append(np.array([*centre, l, w, h, 0.0]))
-    return np.stack(rows) if rows else np.zeros((0, 7))
+    vertices = [np.asarray(o.vertex3d, dtype=np.float64) if o.vertex3d is not None
+                else box_from_base_point(camera, o.base_point, o.dims, o.perspective) for o in objects]
+    return boxes_from_vertices(np.stack(vertices)).reshape(-1, 7) if vertices else np.zeros((0, 7))
 
 
 def anchor_check(camera, objects, vehicle_type: str = "Car") -> dict:

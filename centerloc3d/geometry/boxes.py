@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from ..constants import SIZE_ANCHORS
 from .projection import array_module, backproject_points, project_points
 
 PERSPECTIVES = ("left", "right")
@@ -237,7 +238,7 @@ def projected_center(camera, vertices) -> np.ndarray:
     return project_points(P, v.mean(-2)[..., None, :])[..., 0, :]
 
 
-def scale_boxes(P, centroid2d, center, dims, factors, anchor: str = "centroid"):
+def scale_boxes(P, centroid2d, center, dims, factors, anchor: str = SIZE_ANCHORS[0]):
     """Boxes standing on the road (centre at z = h / 2) scaled by ``factors``, placed by ``anchor`` (a size
     calibration, :mod:`centerloc3d.decode`). Duck-typed over NumPy / torch.
 
@@ -260,8 +261,8 @@ def scale_boxes(P, centroid2d, center, dims, factors, anchor: str = "centroid"):
     if anchor == "centroid":
         center, depth = backproject_points(P, centroid2d, dims[..., 2] / 2.0, return_depth=True)
         return center, dims, centroid2d, depth
-    if anchor != "bottom":
-        raise ValueError(f"scale_boxes: anchor must be 'centroid' or 'bottom', got {anchor!r}")
+    if anchor not in SIZE_ANCHORS:
+        raise ValueError(f"scale_boxes: anchor must be one of {', '.join(SIZE_ANCHORS)}, got {anchor!r}")
     cat = np.concatenate if xp is np else xp.cat
     center = cat([center[..., :2], dims[..., 2:] / 2.0], -1)
     centroid2d, depth = project_points(P, center, return_depth=True)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from centerloc3d.annotate.anchor_check import anchor_check, label_boxes
-from centerloc3d.geometry import CameraModel, box_2d, box_vertices, project_points
+from centerloc3d.geometry import CameraModel, box_2d, box_vertices, perspective_from_center, project_points
 from centerloc3d.io.svld3d import ObjectLabel
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -35,14 +35,16 @@ def _label(centre_xy, dims, rect_dims=None) -> ObjectLabel:
         small = CAMERA.backproject(centroid[None], rect_dims[2] / 2)[0]
         seen = project_points(CAMERA.P, box_vertices(small, rect_dims, 0.0))
     return ObjectLabel(type="Car", bbox2d=box_2d(seen), vertex2d=v2, dims=dims,
-                       perspective="right", base_point=v2[1], vertex3d=None, centroid2d=centroid)
+                       perspective=str(perspective_from_center((*centre_xy, 0.0))), base_point=v2[1], vertex3d=None,
+                       centroid2d=centroid)
 
 
-def test_label_boxes_by_eq6_and_from_vertices():
-    label = _label((2.0, 80.0), SIZE)
-    np.testing.assert_allclose(label_boxes(CAMERA, [label])[0], [2.0, 80.0, 0.75, *SIZE, 0.0], atol=1e-9)
-    label.vertex3d = box_vertices((2.0, 80.0, 0.75), SIZE, 0.0)
-    np.testing.assert_allclose(label_boxes(CAMERA, [label])[0], [2.0, 80.0, 0.75, *SIZE, 0.0], atol=1e-9)
+def test_label_boxes_from_the_base_point_and_from_vertices():
+    for xy in [*PLACES, (-1.0, 90.0)]:  # seen on the right side (x >= 0) and on the left
+        label = _label(xy, SIZE)
+        np.testing.assert_allclose(label_boxes(CAMERA, [label])[0], [*xy, 0.75, *SIZE, 0.0], atol=1e-6)
+        label.vertex3d = box_vertices((*xy, 0.75), SIZE, 0.0)
+        np.testing.assert_allclose(label_boxes(CAMERA, [label])[0], [*xy, 0.75, *SIZE, 0.0], atol=1e-9)
     assert label_boxes(CAMERA, []).shape == (0, 7)
 
 

@@ -295,5 +295,5 @@ def test_scale_boxes_keeps_the_centroid_or_the_bottom_numpy_and_torch_alike():
         n = scale_boxes(cam.P, uv, centre, dims, factors, anchor)
         for a, e in zip(t, n):
             np.testing.assert_allclose(a.numpy(), e, rtol=1e-12, atol=1e-9)
-    with pytest.raises(ValueError, match="anchor must be 'centroid' or 'bottom'"):
+    with pytest.raises(ValueError, match="anchor must be one of bottom, centroid"):
         scale_boxes(cam.P, uv, centre, dims, factors, "top")
