@@ -62,6 +62,10 @@ class RegionSection:
 class Carriageway:
     """Lanes with one direction of travel. ``offset`` is the x (m) of its left edge seen from the camera.
 
+    ``lane_width``: the width of its lanes (m), or None for the road's ``lane_width``. For a real camera whose
+    calibration measures one carriageway's lanes narrower than the other's (scenes/A_real.yaml), each carriageway's
+    lanes can then lie on its own markings.
+
     ``size_scale``: the vehicles of this carriageway are drawn from the size priors times this factor. For a real
     camera whose calibration shrinks one side of the road (its lanes measure narrower than they are), vehicles
     there look smaller in the image than their true size says, and labels made on it (by eye or by fitting boxes
@@ -72,6 +76,7 @@ class Carriageway:
     direction: str = field(metadata=spec(choices=("away", "toward"), doc="away = +y"))
     offset: float = 0.0
     size_scale: float = field(default=1.0, metadata=spec(gt=0.5, le=1.5, doc="factor on the sampled (l, w, h)"))
+    lane_width: float | None = field(default=None, metadata=spec(gt=1.5, le=6, doc="m; None: the road's lane_width"))
 
 
 @dataclass(frozen=True)
@@ -93,21 +98,28 @@ class RoadSection:
     def check(self):
         if not self.carriageways:
             raise ValueError("carriageways: at least one carriageway is needed")
-        spans = sorted((c.offset, c.offset + c.lanes * self.lane_width) for c in self.carriageways)
+        spans = sorted(self.span(c) for c in self.carriageways)
         for (a0, a1), (b0, b1) in zip(spans, spans[1:]):
             if b0 < a1 - 1e-9:
                 raise ValueError(f"carriageways overlap: [{a0}, {a1}] and [{b0}, {b1}] m")
 
+    def width_of(self, carriageway: "Carriageway") -> float:
+        """The lane width (m) of ``carriageway``: its own, else the road's."""
+        return self.lane_width if carriageway.lane_width is None else float(carriageway.lane_width)
+
+    def span(self, carriageway: "Carriageway") -> tuple[float, float]:
+        """``(left, right)`` x (m) of ``carriageway``'s lanes (its shoulders not included)."""
+        return carriageway.offset, carriageway.offset + carriageway.lanes * self.width_of(carriageway)
+
     @property
     def extent_x(self) -> tuple[float, float]:
         """x range (m) of the driveable road."""
-        lo = min(c.offset for c in self.carriageways)
-        hi = max(c.offset + c.lanes * self.lane_width for c in self.carriageways)
-        return lo, hi
+        spans = [self.span(c) for c in self.carriageways]
+        return min(lo for lo, _ in spans), max(hi for _, hi in spans)
 
     def carriageway_at(self, x: float) -> "Carriageway":
         """The carriageway whose centre line is nearest to world ``x`` (m across the road)."""
-        return min(self.carriageways, key=lambda c: abs(x - (c.offset + 0.5 * c.lanes * self.lane_width)))
+        return min(self.carriageways, key=lambda c: abs(x - 0.5 * sum(self.span(c))))
 
     def direction_at(self, x: float) -> str:
         """``'toward'`` / ``'away'``: the direction of travel of :meth:`carriageway_at` ``x``; ``'parked'`` where ``x``
@@ -122,8 +134,12 @@ class RoadSection:
         out = []
         for c in self.carriageways:
             d = 1 if c.direction == "away" else -1
-            out += [(c.offset + (i + 0.5) * self.lane_width, d) for i in range(c.lanes)]
+            out += [(c.offset + (i + 0.5) * self.width_of(c), d) for i in range(c.lanes)]
         return out
+
+    def lane_widths(self) -> list[float]:
+        """The width (m) of every lane, in the order of :meth:`lane_centers`."""
+        return [self.width_of(c) for c in self.carriageways for _ in range(c.lanes)]
 
     def lane_size_scales(self) -> list[float]:
         """The ``size_scale`` of every lane's carriageway, in the order of :meth:`lane_centers`."""

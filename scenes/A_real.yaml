@@ -25,10 +25,16 @@
 #   near carriageway (traffic toward the camera): solid edge 3.205 m, dashed 6.724, dashed 10.278, solid 13.625
 #     (b = -0.2 to -1.3 cm/m: the lines fan out slightly against the calibration's road direction, <= 0.8 m over
 #     y 20-120 m); least squares x = offset + k w, k = 0..3: offset 3.24 m, w 3.48 m, residuals <= 0.08 m.
-#   far carriageway (away): dashed left line 19.32 m, dashed divider 22.34, right line 25.09 (the right lane
-#     becomes an exit beyond y ~ 60 m, hence b up to +-1.9 cm/m); with the one lane width 3.48 m its two lanes
-#     are centred on the measured span: offset 18.75 m (divider at 22.23 m, 0.11 m from the marking; the edges
-#     0.6 m outside the measured 2.9-3.0 m lanes).
+#   far carriageway (away): THREE lanes: dashed divider 19.32 m, divider 22.34, right line 25.09 (the right lane
+#     becomes an exit beyond y ~ 60 m, hence b up to +-1.9 cm/m), and a left lane between the central reservation's
+#     guard rail and the 19.32 m line (its edge line is not bright enough to measure; the rail's top back-projects
+#     to x ~ 18 m, its foot ~ 16.7 m). Least squares x = offset + k w, k = 1..3 on the three lines: offset 16.57 m,
+#     w 2.83 m (this carriageway's own `lane_width`), residuals <= 0.1 m; lane centres 17.98, 20.81, 23.64 m.
+#     The real cars agree: the 7 official far-side labels of DATA2021_val_excerpt.txt stand at x 18.1-18.8 (3) and
+#     20.4-20.7 (4), our lifted hand boxes at 18.0-18.5 (3), 20.9-21.4 (3) and 24.4 (1, the exit). (Until
+#     2026-12-24 the scene took the 19.32 m line for the left edge and drew two 3.48 m lanes centred at 20.49 and
+#     23.97 m: no synthetic car ever drove where 6 of those 14 real ones do; docs/synthetic_to_real.md, "The far
+#     carriageway's third lane".)
 #   The far lanes measure 2.9-3.0 m under this calibration against 3.48 m near: the calibration shrinks the far
 #   side of the road by ~15 %, and real vehicles there look smaller than their true size says. Our hand boxes of
 #   the real frames agree: fitting each car's rectangle with `data lift`'s box scaled by s
@@ -64,7 +70,7 @@ road:
   lane_width: 3.48
   carriageways:
     - {lanes: 3, direction: toward, offset: 3.24, size_scale: 0.9}
-    - {lanes: 2, direction: away, offset: 18.75, size_scale: 0.8}
+    - {lanes: 3, direction: away, offset: 16.57, lane_width: 2.83, size_scale: 0.8}
   shoulder: 1.0
 # size_jitter: each vehicle's size times U(0.85, 1.15), so that a car's size in the image does not tell where it stands
 # (without it a model trained here placed cars drawn 0.9x smaller 0.37 m too near, 1.1x larger 0.24 m too far:

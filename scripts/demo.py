@@ -52,7 +52,8 @@ def lane_line_points(scene) -> tuple[list, list, list]:
     """
     cam = scene.camera_model()
     c = scene.road.carriageways[0]
-    x1, x2 = c.offset + scene.road.lane_width, c.offset + 2 * scene.road.lane_width
+    w = scene.road.width_of(c)
+    x1, x2 = c.offset + w, c.offset + 2 * w
     *_, y0, y1 = scene.region_bounds(cam)
     ya, yb = y0 + 0.3 * (y1 - y0), y0 + 0.9 * (y1 - y0)
     X = lambda x, y: cam.project([[x, y, 0.0]])[0]
@@ -83,7 +84,7 @@ def calibrate_scenes(traffic: dict | None = None, train_traffic: dict | None = N
         scene = load_scene(source)
         true = scene.camera_model()
         lanes, dash, period = lane_line_points(scene)
-        est = calibrate_vwl(lanes, scene.road.lane_width, dash, period, true.image_size)[0]
+        est = calibrate_vwl(lanes, scene.road.width_of(scene.road.carriageways[0]), dash, period, true.image_size)[0]
         xml = OUT / "calib" / f"{name}.xml"
         write_calibration(est, xml)
         data = load_yaml(source)

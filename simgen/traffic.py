@@ -178,9 +178,9 @@ def max_yaw_deviation(length: float, width: float, lane_width: float) -> float:
     return math.asin(min(1.0, lane_width / 2 / half_diag)) - phi
 
 
-def _draft(traffic, lanes, lane_width, c, rng, size_scales):
+def _draft(traffic, lanes, lane_widths, c, rng, size_scales):
     """One vehicle's random attributes (a fixed number of draws) and its fitted yaw / lateral offset, or None.
-    ``size_scales``: the factor on the sampled dimensions of each lane (x 1.0 is exact: unscaled lanes' draws are
+    ``lane_widths``: the width (m) of each lane; ``size_scales``: the factor on the sampled dimensions of each lane (x 1.0 is exact: unscaled lanes' draws are
     unchanged). ``traffic.size_jitter`` > 0 adds one draw after the others (a factor on all three dimensions); at 0
     nothing is drawn, so the draws are those of a scene without it."""
     vtype = sample_type(traffic.mix, rng)
@@ -191,6 +191,7 @@ def _draft(traffic, lanes, lane_width, c, rng, size_scales):
     if traffic.size_jitter > 0:
         dims = dims * rng.uniform(1.0 - traffic.size_jitter, 1.0 + traffic.size_jitter)
     length, width = float(dims[0]), float(dims[1])
+    lane_width = lane_widths[lane]
     limit = max_yaw_deviation(length, width, lane_width)
     if limit < 0:
         return None
@@ -242,7 +243,7 @@ def sample_traffic(scene, camera, rng: np.random.Generator, road_mask: np.ndarra
     lanes = road.lane_centers()
     _, _, y0, y1 = scene.region_bounds(camera)
     scales = road.lane_size_scales()
-    drafts = [_draft(traffic, lanes, road.lane_width, c, rng, scales) for _ in range(n)]
+    drafts = [_draft(traffic, lanes, road.lane_widths(), c, rng, scales) for _ in range(n)]
     placements = rng.uniform(size=len(lanes))
     candidates: list[Vehicle] = []
     for lane in range(len(lanes)):

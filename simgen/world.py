@@ -123,14 +123,14 @@ def build_world(scene: SceneConfig, y_range: tuple[float, float], rng: np.random
     surfaces.append(quad(-600, 600, -50, y1 + 1500, 0.0, uv_scale=4.0, color=ground_col,
                          texture="concrete" if urban else "grass", name="terrain"))
     asphalt = tuple(np.r_[np.full(3, rng.uniform(0.55, 0.85)), 1.0])
-    lw, mk = road.lane_width, road.markings
+    mk = road.markings
     white = (0.92, 0.92, 0.9, 1.0)
     dash_rects, solid_rects = [], []
     period = mk.dash_length + mk.gap_length
     phase = rng.uniform(0, period)
     ys = np.arange(y0 - 50 - phase, y1 + 400, period)
     for cw in road.carriageways:
-        left, right = cw.offset, cw.offset + cw.lanes * lw
+        (left, right), lw = road.span(cw), road.width_of(cw)
         surfaces.append(quad(left - road.shoulder, right + road.shoulder, -50, y1 + 1500, ROAD_Z, uv_scale=3.0,
                              color=asphalt, texture="asphalt", name="road"))
         for x in (left, right):
@@ -140,7 +140,7 @@ def build_world(scene: SceneConfig, y_range: tuple[float, float], rng: np.random
             dash_rects += [(x - mk.line_width / 2, x + mk.line_width / 2, y, y + mk.dash_length) for y in ys]
     surfaces.append(quads(np.array(solid_rects + dash_rects), MARK_Z, color=white, roughness=0.6, name="markings"))
     if road.barriers:
-        spans = sorted((c.offset, c.offset + c.lanes * lw) for c in road.carriageways)
+        spans = sorted(road.span(c) for c in road.carriageways)
         xs = [spans[0][0] - road.shoulder - 0.3, spans[-1][1] + road.shoulder + 0.3]
         xs += [0.5 * (a[1] + b[0]) for a, b in zip(spans, spans[1:]) if b[0] - a[1] > 0.6]
         xs = np.asarray(xs)

@@ -133,6 +133,36 @@ def test_carriageway_at_picks_the_nearest_centre_line():
         assert road.carriageway_at(x).direction == direction, x
 
 
+def test_a_carriageways_own_lane_width_by_hand():
+    """A_real's road as it is now: toward 3.24 + 3 x 3.48 m, away 16.57 + 3 x 2.83 m (its own lane_width): lane
+    centres 4.98, 8.46, 11.94 and 17.985, 20.815, 23.645 m, the road 3.24-25.06 m, the carriageways' centre lines
+    8.46 and 20.815 m (halfway 14.6375 m); a carriageway reaching into the next by its own width is refused."""
+    from centerloc3d.scene import Carriageway, RoadSection
+
+    road = RoadSection(carriageways=(Carriageway(3, "toward", 3.24), Carriageway(3, "away", 16.57, lane_width=2.83)),
+                       lane_width=3.48)
+    road.check()
+    assert [x for x, _ in road.lane_centers()] == pytest.approx([4.98, 8.46, 11.94, 17.985, 20.815, 23.645])
+    assert [d for _, d in road.lane_centers()] == [-1, -1, -1, 1, 1, 1]
+    assert road.lane_widths() == [3.48, 3.48, 3.48, 2.83, 2.83, 2.83]
+    assert road.extent_x == pytest.approx((3.24, 25.06))
+    for x, direction in ((14.63, "toward"), (14.64, "away"), (25.0, "away")):
+        assert road.carriageway_at(x).direction == direction, x
+    wide = RoadSection(carriageways=(Carriageway(3, "toward", 3.24, lane_width=4.5), Carriageway(3, "away", 16.57)),
+                       lane_width=3.48)
+    with pytest.raises(ValueError, match="overlap"):
+        wide.check()
+
+
+def test_a_carriageways_lane_width_is_checked_naming_the_key(tmp_path):
+    text = (SCENES / "A.yaml").read_text()
+    assert "direction: toward" in text
+    bad = tmp_path / "A.yaml"
+    bad.write_text(text.replace("direction: toward", "direction: toward, lane_width: 1.0", 1))
+    with pytest.raises(ConfigError, match="lane_width"):
+        load_scene(bad)
+
+
 def test_direction_at_is_parked_off_the_road_and_its_shoulders():
     """The same road with 1 m shoulders: the driveable road spans 3.24-25.71 m, so 2.24-26.71 m has a direction."""
     from centerloc3d.scene import Carriageway, RoadSection

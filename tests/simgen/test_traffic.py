@@ -62,11 +62,11 @@ def test_vehicles_lie_in_region_and_in_their_lanes(scenes, name):
     scene, camera = scenes[name]
     scene = _with_traffic(scene, yaw_std=0.1, lateral_std=0.5)
     _, _, y0, y1 = scene.region_bounds(camera)
-    lanes, half = scene.road.lane_centers(), scene.road.lane_width / 2
+    lanes, widths = scene.road.lane_centers(), scene.road.lane_widths()
     for vehicles in _frames(scene, camera):
         assert len(vehicles) <= math.floor(scene.traffic.vehicles.high + 0.5)
         for v in vehicles:
-            x_lane, direction = lanes[v.lane]
+            (x_lane, direction), half = lanes[v.lane], widths[v.lane] / 2
             fp = v.footprint()
             assert y0 <= v.center[1] <= y1
             assert fp[:, 0].min() >= x_lane - half - 1e-9 and fp[:, 0].max() <= x_lane + half + 1e-9
@@ -112,7 +112,7 @@ def test_yaw_noise_is_small_and_fits_the_lane(scenes):
     deviations = []
     for v in (v for frame in _frames(scene, camera, seed=4) for v in frame):
         dev = v.yaw - (0.0 if v.direction > 0 else math.pi)
-        assert abs(dev) <= max_yaw_deviation(v.dims[0], v.dims[1], scene.road.lane_width) + 1e-12
+        assert abs(dev) <= max_yaw_deviation(v.dims[0], v.dims[1], scene.road.lane_widths()[v.lane]) + 1e-12
         deviations.append(dev)
     assert np.std(deviations) > 0.02 and abs(np.mean(deviations)) < 0.1
 
@@ -251,6 +251,44 @@ def test_a_carriageways_size_scale_scales_its_vehicles_and_nothing_else(scenes):
     assert compared[True] > 5 and compared[False] > 5
 
 
+def test_a_carriageways_own_lane_width_narrows_its_lanes_and_nothing_else(scenes):
+    """Scene B with its far carriageway's lanes 2.6 m wide (its own lane_width) instead of the road's 3.5 m: its lane
+    centres move to offset + (i + 1/2) 2.6, every vehicle there fits inside 2.6 m (lateral_std 0.5 and yaw noise
+    pushing them out), and the near carriageway's vehicles are the very ones of the plain scene (the draws do not
+    change); the road's own width stated again on a carriageway changes nothing."""
+    scene, camera = scenes["B"]
+    scene = _with_traffic(scene, yaw_std=0.1, lateral_std=0.5)
+    ways = list(scene.road.carriageways)
+    far = max(range(len(ways)), key=lambda i: ways[i].offset)
+    near_lanes = sum(c.lanes for c in ways[:far])
+    narrow_ways = list(ways)
+    narrow_ways[far] = dataclasses.replace(ways[far], lane_width=2.6)
+    narrow = dataclasses.replace(scene, road=dataclasses.replace(scene.road, carriageways=tuple(narrow_ways)))
+    offset = ways[far].offset
+    assert narrow.road.lane_widths() == [scene.road.lane_width] * near_lanes + [2.6] * ways[far].lanes
+    assert [x for x, _ in narrow.road.lane_centers()[near_lanes:]] == pytest.approx(
+        [offset + (i + 0.5) * 2.6 for i in range(ways[far].lanes)])
+    assert narrow.road.span(narrow_ways[far]) == pytest.approx((offset, offset + 2.6 * ways[far].lanes))
+    centres = narrow.road.lane_centers()
+    counted = {True: 0, False: 0}
+    for i in range(FRAMES):
+        plain = {(v.lane, round(v.center[1], 6)): v for v in sample_traffic(scene, camera, frame_rng(0, i))}
+        for v in sample_traffic(narrow, camera, frame_rng(0, i)):
+            fp = v.footprint()
+            if v.lane >= near_lanes:
+                x_lane = centres[v.lane][0]
+                assert fp[:, 0].min() >= x_lane - 1.3 - 1e-9 and fp[:, 0].max() <= x_lane + 1.3 + 1e-9
+            else:
+                assert v == plain[(v.lane, round(v.center[1], 6))]
+            counted[v.lane >= near_lanes] += 1
+    assert counted[True] > 10 and counted[False] > 10
+    same_ways = list(ways)
+    same_ways[far] = dataclasses.replace(ways[far], lane_width=scene.road.lane_width)
+    same = dataclasses.replace(scene, road=dataclasses.replace(scene.road, carriageways=tuple(same_ways)))
+    for i in range(FRAMES):
+        assert sample_traffic(same, camera, frame_rng(2, i)) == sample_traffic(scene, camera, frame_rng(2, i))
+
+
 def test_size_jitter_scales_each_vehicle_by_one_factor_in_its_range(scenes):
     """traffic.size_jitter 0.2: one vehicle's (l, w, h) are one factor in [0.8, 1.2] x those of the same draws without
     it (the first draft of each frame: the type, prior and lane draws come before the jitter's), and the factors
@@ -262,8 +300,8 @@ def test_size_jitter_scales_each_vehicle_by_one_factor_in_its_range(scenes):
     lanes, scales = scene.road.lane_centers(), scene.road.lane_size_scales()
     factors = []
     for i in range(200):
-        plain = _draft(scene.traffic, lanes, scene.road.lane_width, 0.3, frame_rng(7, i), scales)
-        moved = _draft(jittered.traffic, lanes, scene.road.lane_width, 0.3, frame_rng(7, i), scales)
+        plain = _draft(scene.traffic, lanes, scene.road.lane_widths(), 0.3, frame_rng(7, i), scales)
+        moved = _draft(jittered.traffic, lanes, scene.road.lane_widths(), 0.3, frame_rng(7, i), scales)
         if plain is None or moved is None:
             continue
         assert (moved["type"], moved["lane"]) == (plain["type"], plain["lane"])
