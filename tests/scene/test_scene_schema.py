@@ -123,8 +123,8 @@ road:
 
 
 def test_carriageway_at_picks_the_nearest_centre_line():
-    """A_real's road by hand: toward 3.24 + 3 x 3.48 (centre 8.46 m), away 18.75 + 2 x 3.48 (centre 22.23 m);
-    halfway between the centre lines is 15.345 m."""
+    """A_real's road before 2026-12-24, by hand: toward 3.24 + 3 x 3.48 (centre 8.46 m), away 18.75 + 2 x 3.48
+    (centre 22.23 m); halfway between the centre lines is 15.345 m."""
     from centerloc3d.scene import Carriageway, RoadSection
 
     road = RoadSection(carriageways=(Carriageway(3, "toward", 3.24), Carriageway(2, "away", 18.75)), lane_width=3.48)
