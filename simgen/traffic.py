@@ -180,8 +180,8 @@ def max_yaw_deviation(length: float, width: float, lane_width: float) -> float:
 
 def _draft(traffic, lanes, lane_widths, c, rng, size_scales):
     """One vehicle's random attributes (a fixed number of draws) and its fitted yaw / lateral offset, or None.
-    ``lane_widths``: the width (m) of each lane; ``size_scales``: the factor on the sampled dimensions of each lane (x 1.0 is exact: unscaled lanes' draws are
-    unchanged). ``traffic.size_jitter`` > 0 adds one draw after the others (a factor on all three dimensions); at 0
+    ``lane_widths``: the width (m) of each lane; ``size_scales``: the factor on the sampled dimensions of each lane
+    (x 1.0 is exact: unscaled lanes' draws are unchanged). ``traffic.size_jitter`` > 0 adds one draw after the others (a factor on all three dimensions); at 0
     nothing is drawn, so the draws are those of a scene without it."""
     vtype = sample_type(traffic.mix, rng)
     dims = sample_dims(vtype, rng)
