@@ -35,7 +35,7 @@
 #     2026-12-24 the scene took the 19.32 m line for the left edge and drew two 3.48 m lanes centred at 20.49 and
 #     23.97 m: no synthetic car ever drove where 6 of those 14 real ones do; docs/synthetic_to_real.md, "The far
 #     carriageway's third lane".)
-#   The far lanes measure 2.9-3.0 m under this calibration against 3.48 m near: the calibration shrinks the far
+#   The far lanes measure 2.8-3.0 m under this calibration against 3.48 m near: the calibration shrinks the far
 #   side of the road by ~15 %, and real vehicles there look smaller than their true size says. Our hand boxes of
 #   the real frames agree: fitting each car's rectangle with `data lift`'s box scaled by s
 #   (`scripts/apparent_size.py`) gives a median s of 0.90 on the near carriageway (16 cars) and 0.80 on the far
