@@ -181,8 +181,8 @@ def max_yaw_deviation(length: float, width: float, lane_width: float) -> float:
 def _draft(traffic, lanes, lane_widths, c, rng, size_scales):
     """One vehicle's random attributes (a fixed number of draws) and its fitted yaw / lateral offset, or None.
     ``lane_widths``: the width (m) of each lane; ``size_scales``: the factor on the sampled dimensions of each lane
-    (x 1.0 is exact: unscaled lanes' draws are unchanged). ``traffic.size_jitter`` > 0 adds one draw after the others (a factor on all three dimensions); at 0
-    nothing is drawn, so the draws are those of a scene without it."""
+    (x 1.0 is exact: unscaled lanes' draws are unchanged). ``traffic.size_jitter`` > 0 adds one draw after the
+    others (a factor on all three dimensions); at 0 nothing is drawn, so the draws are those of a scene without it."""
     vtype = sample_type(traffic.mix, rng)
     dims = sample_dims(vtype, rng)
     lane = int(rng.integers(len(lanes)))
@@ -242,8 +242,8 @@ def sample_traffic(scene, camera, rng: np.random.Generator, road_mask: np.ndarra
     c = float(np.clip(traffic.congestion.sample(rng), 0.0, 1.0))
     lanes = road.lane_centers()
     _, _, y0, y1 = scene.region_bounds(camera)
-    scales = road.lane_size_scales()
-    drafts = [_draft(traffic, lanes, road.lane_widths(), c, rng, scales) for _ in range(n)]
+    scales, widths = road.lane_size_scales(), road.lane_widths()
+    drafts = [_draft(traffic, lanes, widths, c, rng, scales) for _ in range(n)]
     placements = rng.uniform(size=len(lanes))
     candidates: list[Vehicle] = []
     for lane in range(len(lanes)):
