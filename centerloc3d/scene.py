@@ -198,6 +198,17 @@ class ParkedVehicle:
 
 
 @dataclass(frozen=True)
+class PlateOccluder:
+    """A static thing of the plate that stands in front of vehicles (a guard rail's beam, a pole, a sign board): a
+    road-aligned box, never labelled, that hides whatever synthetic vehicle is behind it (the plate shows there)."""
+
+    center: tuple[float, ...] = field(metadata=spec(length=2, doc="(x, y) of the box's footprint centre (m)"))
+    dims: tuple[float, ...] = field(metadata=spec(gt=0, length=3, doc="(l, w, h) m: l along the road, w across"))
+    bottom: float = field(default=0.0, metadata=spec(ge=0, doc="height of its lower face above the road (m)"))
+    name: str = field(default="", metadata=spec(doc="what it is, for the reader (e.g. 'central guard rail')"))
+
+
+@dataclass(frozen=True)
 class BackgroundSection:
     """A real background plate (and road mask) to render over, paths relative to the scene file.
 
@@ -214,12 +225,19 @@ class BackgroundSection:
     frame, and rendered into the depth and instance passes only (the plate
     shows it), so a synthetic vehicle behind it is hidden by it, one in front
     of it hides it, and its visibility label counts that. Needs a plate.
+    ``occluders``: static things of the plate that stand in front of lanes
+    (:class:`PlateOccluder`): rendered into the depth and instance passes
+    only, like the parked vehicles, so a synthetic vehicle behind one is
+    hidden there (the plate's own pixels of it show) and its visibility label
+    counts that; never labelled, and traffic does not avoid them (give only
+    things beside the lanes). Needs a plate.
     """
 
     plate: str | None = None
     road_mask: str | None = None
     plate_command: str | None = None
     parked: tuple[ParkedVehicle, ...] = ()
+    occluders: tuple[PlateOccluder, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -319,6 +337,8 @@ def _check_background(scene: SceneConfig, camera: CameraModel, path) -> None:
     plate, mask = scene.background_paths()
     if scene.background.parked and plate is None:
         raise ConfigError(path, "background.parked", "parked vehicles stand in a plate: give background.plate too")
+    if scene.background.occluders and plate is None:
+        raise ConfigError(path, "background.occluders", "occluders are things of a plate: give background.plate too")
     for key, file, read in (("background.plate", plate, read_plate), ("background.road_mask", mask, read_road_mask)):
         if file is None:
             continue

@@ -69,6 +69,13 @@ def scene_background(scene, image_size) -> Background | None:
     return Background(plate=plate, road_mask=mask)
 
 
+def occluder_boxes(scene) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The plate's ``background.occluders`` of ``scene`` as road-aligned boxes (yaw 0): ``(center (3,), dims (3,))``
+    in metres, ``center`` the box centre (z = ``bottom`` + h / 2) and ``dims`` ``(l, w, h)``, l along the road."""
+    return [(np.array([o.center[0], o.center[1], o.bottom + o.dims[2] / 2]), np.array(o.dims, dtype=np.float64))
+            for o in scene.background.occluders]
+
+
 def composite(plate: np.ndarray, color: np.ndarray, coverage: np.ndarray) -> np.ndarray:
     """Rendered vehicles over a plate: ``color + (1 - coverage / 255) * plate``, uint8 ``(H, W, 3)``.
 

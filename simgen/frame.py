@@ -10,9 +10,13 @@ sky; with ``background.road_mask`` the traffic keeps only vehicles on road
 pixels (:func:`simgen.traffic.on_road`). Camera effects and labels are the same
 in both modes. A plate's ``background.parked`` vehicles are labelled in every
 frame and rendered as plain boxes into the depth and instance passes only
-(:func:`hide_parked` lets the plate show them); the edge pixels of a traffic
-vehicle in front of one blend with the box's flat colour, and with
-``appearance.shadows`` the boxes cast the renderer's shadows too.
+(:func:`hide_plate_objects` lets the plate show them); the edge pixels of a
+traffic vehicle in front of one blend with the box's flat colour, and with
+``appearance.shadows`` the boxes cast the renderer's shadows too. Its
+``background.occluders`` (a guard rail, a pole) are such boxes too, never
+labelled: a vehicle behind one is hidden there by the plate's own pixels of
+it. A vehicle's ground shadow (``appearance.contact_shadow`` / ``sun_shadow``)
+darkens the plate only where no plate object stands in front of the ground.
 """
 from __future__ import annotations
 
@@ -27,7 +31,7 @@ from centerloc3d.geometry import CameraModel
 from centerloc3d.io.svld3d import Annotation
 from centerloc3d.scene import SceneConfig
 
-from .background import composite, scene_background
+from .background import composite, occluder_boxes, scene_background
 from .labels import label_vehicles
 from .shadows import darken, ground_shadow_mask, sun_direction
 from .traffic import parked_vehicles, sample_traffic
@@ -180,10 +184,11 @@ def camera_effects(image: np.ndarray, scene: SceneConfig, rng, out: np.ndarray |
     return img, quality
 
 
-def hide_parked(color: np.ndarray, coverage: np.ndarray, instances: np.ndarray, first_id: int) -> None:
-    """Let the plate show through where parked vehicles (instance ids ``>= first_id``) were rendered: their pixels
-    and the 1-pixel fringe around them that holds no other vehicle get ``color`` 0 and ``coverage`` 0 (in place).
-    A traffic vehicle in front of a parked one keeps its pixels (it hides it)."""
+def hide_plate_objects(color: np.ndarray, coverage: np.ndarray, instances: np.ndarray, first_id: int) -> None:
+    """Let the plate show through where its own objects (parked vehicles, occluders: instance ids ``>= first_id``)
+    were rendered: their pixels and the 1-pixel fringe around them that holds no other vehicle get ``color`` 0 and
+    ``coverage`` 0 (in place). A traffic vehicle in front of one keeps its pixels (it hides it); one behind it is
+    hidden, since the object's box won the depth test there."""
     mask = instances >= first_id
     if not mask.any():
         return
@@ -214,8 +219,11 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     for veh in vehicles:
         parts = vehicle_parts(veh.type, veh.dims, scene.traffic.style, rng["meshes"])
         placed.append((parts, pose_matrix(veh.center, veh.dims, veh.yaw)))
-    for veh in parked:  # depth and instances only: the plate shows them (see hide_parked)
+    for veh in parked:  # depth and instances only: the plate shows them (see hide_plate_objects)
         placed.append((box_parts(veh.dims, np.random.default_rng(0)), pose_matrix(veh.center, veh.dims, veh.yaw)))
+    occluders = occluder_boxes(scene) if plate is not None else []
+    for center, dims in occluders:  # the same, never labelled (instance ids after the parked vehicles')
+        placed.append((box_parts(dims, np.random.default_rng(0)), pose_matrix(center, dims, 0.0)))
     light = sample_light(scene, rng["look"])
     a = scene.appearance
     light["sky"], light["sheen"] = a.sky_light.sample(rng["ground"]), a.sky_sheen
@@ -236,8 +244,10 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
             color = darken(color, shadow)
     else:
         coverage = out.coverage if out.coverage is not None else np.where(out.alpha, 255, 0).astype(np.uint8)
-        if parked:
-            hide_parked(out.color, coverage, out.instances, first_id=len(vehicles) + 1)
+        if parked or occluders:
+            hide_plate_objects(out.color, coverage, out.instances, first_id=len(vehicles) + 1)
+        if occluders and shadow is not None:  # a ground shadow lies on the road, not on what stands in front of it
+            shadow[out.instances > len(vehicles)] = 0.0
         color = composite(darken(plate, shadow), out.color, coverage)
     image, quality = camera_effects(color, scene, rng["look"], out=color)
     t4 = time.perf_counter()
@@ -245,6 +255,9 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     w, h = camera.image_size
     annotation = Annotation(filename=f"JPEGImages/{iid}.jpg", calibfile=f"Calib/{scene.name}.xml",
                             size=(w, h, 3), objects=labels)
+    instances = np.asarray(out.instances, dtype=np.uint16)
+    if occluders:  # the mask holds labelled objects only
+        instances[instances > len(labels)] = 0
     return Frame(image_id=iid, image=image, jpeg_quality=quality, annotation=annotation,
-                 instances=np.asarray(out.instances, dtype=np.uint16), index=int(index),
+                 instances=instances, index=int(index),
                  timings={"scene": t1 - t0, "render": t2 - t1, "labels": t3 - t2, "effects": t4 - t3})

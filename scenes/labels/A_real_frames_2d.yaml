@@ -52,3 +52,19 @@ session0_center_005826:
   ignore:
     - [1700, 380, 1920, 470]
     - [1710, 360, 1870, 440]
+# BrnoCompSpeed's snapshot of the camera (real_frames_sceneA/brno_session0_center_screen.png; never trained on):
+# a silver saloon on the far carriageway 35 m out, behind the central guard rail and a sign pole (the only
+# far-side car nearer than 60 m in these frames), the dark red car at 107 m, three cars beyond 150 m.
+brno_session0_center_screen:
+  vehicles:
+    - [1524, 676, 1746, 799, Car]
+    - [389, 261, 444, 306, Car]
+    - [346, 167, 374, 189, Car]
+    - [309, 148, 335, 168, Car]
+    - [263, 145, 289, 167, Car]
+    - [142, 330, 222, 398, Car]
+  ignore:
+    - [468, 153, 485, 169]
+    - [1650, 362, 1763, 435]
+    - [1700, 380, 1920, 470]
+    - [1710, 360, 1870, 440]

@@ -50,7 +50,7 @@ def test_bad_rectangles_and_scores_are_refused():
 def test_the_repository_hand_boxes_of_scene_A_read_and_contain_the_official_label():
     path = Path(__file__).resolve().parents[2] / "scenes" / "labels" / "A_real_frames_2d.yaml"
     boxes = read_hand_boxes(path)
-    assert sum(len(b["vehicles"]) for b in boxes.values()) == 26  # 23 moving, the parked red car in each of 3 frames
+    assert sum(len(b["vehicles"]) for b in boxes.values()) == 32  # 28 moving, the parked red car in each of 4 frames
     # the one official label of session0_center_000000 (bbox2d 389, 268, 65 x 51) is one of our boxes (IoU > 0.8)
     official = np.array([[389, 268, 454, 319]])
     m = match_hand_boxes(official, [1.0], boxes["session0_center_000000"]["vehicles"], iou=0.8)

@@ -202,3 +202,31 @@ def test_A_real_frame_renders_over_the_plate_with_exact_labels(scene_copy, plate
     far = cv2.dilate((masks > 0).astype(np.uint8), np.ones((9, 9), np.uint8)) == 0
     assert np.median(np.abs(image - plate)[far]) <= 6  # off the vehicles the frame is the real plate
     assert np.median(np.abs(image - plate)[masks > 0]) > 10  # on them, rendered vehicles
+
+
+def test_A_real_occluders_stand_between_the_carriageways_in_front_of_the_far_lanes(scene_copy, plate_file):
+    from centerloc3d.geometry import box_vertices, project_points
+    from simgen.background import occluder_boxes
+
+    scene = load_scene(scene_copy)
+    cam = scene.camera_model()
+    near, far = scene.road.carriageways
+    near_edge, far_edge = near.offset + 3 * scene.road.width_of(near), far.offset
+    boxes = occluder_boxes(scene)
+    assert len(boxes) >= 2
+    for center, dims in boxes:
+        x0, x1 = center[0] - dims[1] / 2, center[0] + dims[1] / 2
+        # in the central reservation (the rail at the far lanes' edge), or overhead (sign boards over the lane's edge)
+        assert near_edge < x0 and (x1 < far_edge + 0.5 or center[2] - dims[2] / 2 >= 3.0), (center, dims)
+        uv = project_points(cam.P, box_vertices(center, dims, 0.0))  # and in the picture
+        assert (uv[:, 0].max() > 0) and (uv[:, 0].min() < cam.image_size[0]) and (uv[:, 1].max() > 0)
+    # the rail hides the near side's lower part of a car in the far left lane: the ray from the camera to the road at
+    # the lane's centre minus 0.8 m meets the rail's plane below its top and above its bottom...
+    (rail_c, rail_d), = [(c, d) for c, d in boxes if d[0] > 100]
+    h_cam = -np.linalg.inv(cam.P[:, :3]) @ cam.P[:, 3]
+    x_car = scene.road.lane_centers()[3][0] - 0.8
+    z_at_rail = h_cam[2] * (1 - (rail_c[0] - h_cam[0]) / (x_car - h_cam[0]))
+    assert rail_c[2] - rail_d[2] / 2 - 0.3 < z_at_rail < rail_c[2] + rail_d[2] / 2
+    # ... and none of the middle lane's
+    x_mid = scene.road.lane_centers()[4][0] - 0.8
+    assert h_cam[2] * (1 - (rail_c[0] - h_cam[0]) / (x_mid - h_cam[0])) > rail_c[2] + rail_d[2] / 2

@@ -7,7 +7,7 @@ from centerloc3d.geometry import box_vertices, project_points
 from centerloc3d.scene import load_scene
 from simgen.check import check_dataset
 from simgen.dataset import generate
-from simgen.frame import frame_streams, hide_parked, make_frame
+from simgen.frame import frame_streams, hide_plate_objects, make_frame
 from simgen.traffic import footprints_overlap, parked_vehicles, sample_traffic
 
 from tests.simgen.test_plate_scene import NEUTRAL, textured_plate, write_plate_scene
@@ -74,13 +74,13 @@ def test_every_frame_labels_the_parked_vehicle_and_shows_the_plate_there(parked_
     assert hidden > 0  # a vehicle in front of it hid part of it in some frame
 
 
-def test_hide_parked_clears_the_parked_pixels_and_their_free_fringe_only():
+def test_hide_plate_objects_clears_the_parked_pixels_and_their_free_fringe_only():
     instances = np.zeros((8, 10), np.uint16)
     instances[2:6, 2:6] = 3          # the parked vehicle (ids from 3)
     instances[3:7, 5:8] = 1          # a traffic vehicle in front of part of it
     color = np.full((8, 10, 3), 200, np.uint8)
     coverage = np.full((8, 10), 255, np.uint8)
-    hide_parked(color, coverage, instances, first_id=3)
+    hide_plate_objects(color, coverage, instances, first_id=3)
     traffic = instances == 1
     assert np.all(coverage[traffic] == 255) and np.all(color[traffic] == 200)
     assert np.all(coverage[instances == 3] == 0) and np.all(color[instances == 3] == 0)
