@@ -65,21 +65,11 @@ background:
     --out runs/plates/A_real_plate.png
   parked:
     - {type: Car, center: [0.06, 82.76], dims: [4.39, 1.79, 1.47]}
-  # What of the plate stands in front of the far carriageway's lanes, measured on the plate with this calibration
-  # (feet back-projected to z = 0; heights on the plane of the foot; a box's width matched to its width in pixels).
-  # In every real frame the central guard rail hides the lower side of the cars in the far left lane (a ray from the
-  # camera to z = 0 at x = 17.1 m passes the rail 0.2 m up) and the poles and sign boards hide strips of the cars
-  # behind them; without these a synthetic car was drawn over all of it (e.g. BrnoCompSpeed's screen: a silver car
-  # at 35 m behind the rail and the first pole). The near carriageway's cars stand in front of all of them.
-  occluders:
-    # the beam's top and lower edge at 29-42 m lie at z 0.75 and 0.44 m on the plane x = 16.9 m (a W-beam rail)
-    - {name: central guard rail (beam), center: [16.9, 135.0], dims: [230.0, 0.1, 0.31], bottom: 0.44}
-    - {name: sign pole (Olympia), center: [16.0, 31.1], dims: [0.15, 0.15, 12.0]}
-    - {name: lamp post with signs, center: [15.72, 71.75], dims: [0.2, 0.2, 12.0]}
-    - {name: its upper sign boards, center: [16.1, 71.75], dims: [0.05, 2.0, 1.4], bottom: 3.4}
-    - {name: its lower sign board (Kralovo Pole), center: [16.05, 71.75], dims: [0.05, 0.9, 1.2], bottom: 2.2}
-    - {name: gantry leg, center: [15.22, 86.2], dims: [0.3, 0.3, 5.6]}
-    - {name: lamp post, center: [15.47, 110.2], dims: [0.2, 0.2, 12.0]}
+  # The central guard rail, poles and sign boards that stand in front of the far lanes, measured on the plate, are
+  # NOT listed here (`occluders`): scenes/overrides/A_real_occluders.yaml holds them, for
+  # `scripts/demo_real.py --scene-override scenes/overrides/A_real_occluders.yaml`. Trained with them (two seeds) the
+  # models found the far side's real cars as often in 2D but placed them worse in 3D (docs/synthetic_to_real.md,
+  # "What stands in front of the far lanes"), so the demo's scene leaves them out.
 region: {along: 120, across: 25}
 road:
   lane_width: 3.48

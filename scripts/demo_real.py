@@ -63,6 +63,19 @@ def labelled_real_root() -> Path | None:
     return root if (root / "Annotations").is_dir() else None
 
 
+def mapping_arg(text: str) -> dict:
+    """A command-line mapping: the path of a YAML file holding one (``.yaml`` / ``.yml``), else JSON."""
+    from centerloc3d.config_schema import load_yaml
+
+    try:
+        data = load_yaml(text) if Path(text).suffix in (".yaml", ".yml") else json.loads(text)
+    except ValueError as exc:  # ConfigError (naming the file) and json.JSONDecodeError are ValueErrors
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    if not isinstance(data, dict):
+        raise argparse.ArgumentTypeError(f"not a mapping: {text}")
+    return data
+
+
 def derived_scene(override: dict | None = None) -> Path:
     """scenes/A_real.yaml rendered at RENDER_SCALE (``override``: sections merged in), written to OUT/scenes/ with
     its paths made relative to it."""
@@ -391,10 +404,12 @@ def main(argv=None) -> int:
                     help="leave the final model's sizes as the network decodes them (no 'centerloc3d calibrate-sizes')")
     ap.add_argument("--cpu-bf16", choices=("auto", "true", "false"), default=None,
                     help="replace the config's schedule.cpu_bf16 (false, the config's: float32 on any CPU; auto: bfloat16 where native)")
-    ap.add_argument("--override", type=json.loads, default=None, metavar="JSON",
-                    help='keys merged into configs/demo_real.yaml, e.g. \'{"data": {"input_size": [960, 480]}}\'')
-    ap.add_argument("--scene-override", type=json.loads, default=None, metavar="JSON",
-                    help='sections merged into scenes/A_real.yaml, e.g. \'{"traffic": {"style": "shaped"}}\' (ablations)')
+    ap.add_argument("--override", type=mapping_arg, default=None, metavar="JSON|FILE.yaml",
+                    help='keys merged into configs/demo_real.yaml (JSON or a YAML file of them), e.g. '
+                         '\'{"data": {"input_size": [960, 480]}}\'')
+    ap.add_argument("--scene-override", type=mapping_arg, default=None, metavar="JSON|FILE.yaml",
+                    help='sections merged into scenes/A_real.yaml (ablations): JSON, e.g. \'{"traffic": {"style": '
+                         '"shaped"}}\', or a YAML file of them, e.g. scenes/overrides/A_real_occluders.yaml')
     ap.add_argument("--lift-frames", nargs="+", metavar="FRAME", default=None,
                     help="round 1 on these unlabelled real frames' hand-drawn boxes (scenes/labels/A_real_frames_2d.yaml) "
                          "lifted to 3D (centerloc3d data lift) instead of pseudo-labels, e.g. session0_center_005213")

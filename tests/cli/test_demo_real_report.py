@@ -49,7 +49,8 @@ def test_the_lifted_hand_boxes_as_detections_are_all_found_and_a_box_on_empty_ro
     assert report["found_3d"] == within > 0
     assert len(report["along_error_m"]) == n - misfit and np.allclose(report["along_error_m"], 0.0, atol=1e-6)
     d = report["by_direction"]
-    assert d["parked"]["vehicles"] == 3 and d["away"]["vehicles"] == 7 and d["toward"]["vehicles"] == n - 10
+    # the parked car in each of the 4 frames; driving away: 7 in the three frames, the snapshot's silver car
+    assert d["parked"]["vehicles"] == 4 and d["away"]["vehicles"] == 8 and d["toward"]["vehicles"] == n - 12
     # above the threshold only: at 0.95 nothing is found and nothing is a false positive
     high = demo_real.real_2d_report(tmp_path, threshold=0.95)
     assert (high["found"], high["false_positives"], high["found_3d"]) == (0, 0, 0)
@@ -96,3 +97,23 @@ def test_boxes_lifted_with_the_official_sizes_as_detections_are_all_found_agains
     # the detections ARE the second proxy's boxes: each one found in 2D within 120 m overlaps its box exactly
     assert report["within_official"] == within >= 16
     assert report["found_3d_official"] == expected >= 12
+
+
+def test_an_override_is_json_or_a_yaml_file_and_a_bad_one_names_what_is_wrong(tmp_path, demo_real, monkeypatch):
+    import argparse
+
+    import yaml
+
+    assert demo_real.mapping_arg('{"traffic": {"style": "shaped"}}') == {"traffic": {"style": "shaped"}}
+    occluders = demo_real.mapping_arg(str(Path(demo_real.ROOT) / "scenes" / "overrides" / "A_real_occluders.yaml"))
+    assert len(occluders["background"]["occluders"]) == 7
+    for bad, message in ((str(tmp_path / "missing.yaml"), "missing.yaml.*file not found"), ("[1, 2]", "not a mapping"),
+                         ("{traffic", "Expecting")):
+        with pytest.raises(argparse.ArgumentTypeError, match=message):
+            demo_real.mapping_arg(bad)
+    # the scene the demo derives with it holds the occluders beside the parked car (tests/simgen/test_A_real.py loads
+    # A_real with them over a plate it builds), and without it none
+    monkeypatch.setattr(demo_real, "OUT", tmp_path)
+    background = yaml.safe_load(demo_real.derived_scene(occluders).read_text())["background"]
+    assert background["occluders"] == occluders["background"]["occluders"] and len(background["parked"]) == 1
+    assert "occluders" not in yaml.safe_load(demo_real.derived_scene().read_text())["background"]

@@ -205,10 +205,19 @@ def test_A_real_frame_renders_over_the_plate_with_exact_labels(scene_copy, plate
 
 
 def test_A_real_occluders_stand_between_the_carriageways_in_front_of_the_far_lanes(scene_copy, plate_file):
+    """scenes/overrides/A_real_occluders.yaml (tried, not the demo's: the scene itself lists none) merged into A_real."""
+    import yaml
+
+    from centerloc3d.config_schema import load_yaml
+    from centerloc3d.engine.config import merge_config
     from centerloc3d.geometry import box_vertices, project_points
     from simgen.background import occluder_boxes
 
-    scene = load_scene(scene_copy)
+    assert load_scene(scene_copy).background.occluders == ()
+    merged = scene_copy.parent / "A_real_occluded.yaml"
+    merged.write_text(yaml.safe_dump(merge_config(load_yaml(scene_copy),
+                                                  load_yaml(ROOT / "scenes" / "overrides" / "A_real_occluders.yaml"))))
+    scene = load_scene(merged)
     cam = scene.camera_model()
     near, far = scene.road.carriageways
     near_edge, far_edge = near.offset + 3 * scene.road.width_of(near), far.offset
