@@ -15,8 +15,10 @@ traffic vehicle in front of one blend with the box's flat colour, and with
 ``appearance.shadows`` the boxes cast the renderer's shadows too. Its
 ``background.occluders`` (a guard rail, a pole) are such boxes too, never
 labelled: a vehicle behind one is hidden there by the plate's own pixels of
-it. A vehicle's ground shadow (``appearance.contact_shadow`` / ``sun_shadow``)
-darkens the plate only where no plate object stands in front of the ground.
+it; in a scene with occluders a vehicle's ground shadow
+(``appearance.contact_shadow`` / ``sun_shadow``) darkens the plate only where
+no plate object (an occluder or a parked vehicle) stands in front of the
+ground (scenes without occluders render as they always did).
 """
 from __future__ import annotations
 
