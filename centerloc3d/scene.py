@@ -335,10 +335,9 @@ def _check_background(scene: SceneConfig, camera: CameraModel, path) -> None:
     from .io.plates import read_plate, read_road_mask
 
     plate, mask = scene.background_paths()
-    if scene.background.parked and plate is None:
-        raise ConfigError(path, "background.parked", "parked vehicles stand in a plate: give background.plate too")
-    if scene.background.occluders and plate is None:
-        raise ConfigError(path, "background.occluders", "occluders are things of a plate: give background.plate too")
+    for key, what in (("parked", "parked vehicles"), ("occluders", "occluders")):
+        if getattr(scene.background, key) and plate is None:
+            raise ConfigError(path, f"background.{key}", f"{what} stand in a plate: give background.plate too")
     for key, file, read in (("background.plate", plate, read_plate), ("background.road_mask", mask, read_road_mask)):
         if file is None:
             continue

@@ -221,11 +221,11 @@ def make_frame(scene: SceneConfig, camera: CameraModel, seed: int, index: int, r
     for veh in vehicles:
         parts = vehicle_parts(veh.type, veh.dims, scene.traffic.style, rng["meshes"])
         placed.append((parts, pose_matrix(veh.center, veh.dims, veh.yaw)))
-    for veh in parked:  # depth and instances only: the plate shows them (see hide_plate_objects)
-        placed.append((box_parts(veh.dims, np.random.default_rng(0)), pose_matrix(veh.center, veh.dims, veh.yaw)))
     occluders = occluder_boxes(scene) if plate is not None else []
-    for center, dims in occluders:  # the same, never labelled (instance ids after the parked vehicles')
-        placed.append((box_parts(dims, np.random.default_rng(0)), pose_matrix(center, dims, 0.0)))
+    # the plate's own objects, depth and instances only (the plate shows them, see hide_plate_objects): the parked
+    # vehicles (labelled), then the occluders (never labelled: instance ids after every label's)
+    for center, dims, yaw in [(v.center, v.dims, v.yaw) for v in parked] + [(c, d, 0.0) for c, d in occluders]:
+        placed.append((box_parts(dims, np.random.default_rng(0)), pose_matrix(center, dims, yaw)))
     light = sample_light(scene, rng["look"])
     a = scene.appearance
     light["sky"], light["sheen"] = a.sky_light.sample(rng["ground"]), a.sky_sheen

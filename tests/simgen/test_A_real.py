@@ -232,10 +232,12 @@ def test_A_real_occluders_stand_between_the_carriageways_in_front_of_the_far_lan
     # the rail hides the near side's lower part of a car in the far left lane: the ray from the camera to the road at
     # the lane's centre minus 0.8 m meets the rail's plane below its top and above its bottom...
     (rail_c, rail_d), = [(c, d) for c, d in boxes if d[0] > 100]
-    h_cam = -np.linalg.inv(cam.P[:, :3]) @ cam.P[:, 3]
-    x_car = scene.road.lane_centers()[3][0] - 0.8
-    z_at_rail = h_cam[2] * (1 - (rail_c[0] - h_cam[0]) / (x_car - h_cam[0]))
-    assert rail_c[2] - rail_d[2] / 2 - 0.3 < z_at_rail < rail_c[2] + rail_d[2] / 2
+    eye = cam.center
+
+    def height_at_rail(x):  # of the ray from the camera to the road at lateral position x (m), where it passes the rail
+        return eye[2] * (1 - (rail_c[0] - eye[0]) / (x - eye[0]))
+
+    top, bottom = rail_c[2] + rail_d[2] / 2, rail_c[2] - rail_d[2] / 2
+    assert bottom - 0.3 < height_at_rail(scene.road.lane_centers()[3][0] - 0.8) < top
     # ... and none of the middle lane's
-    x_mid = scene.road.lane_centers()[4][0] - 0.8
-    assert h_cam[2] * (1 - (rail_c[0] - h_cam[0]) / (x_mid - h_cam[0])) > rail_c[2] + rail_d[2] / 2
+    assert height_at_rail(scene.road.lane_centers()[4][0] - 0.8) > top

@@ -28,11 +28,7 @@ def walled_scenes(small_scene):
     return plain, walled
 
 
-def test_occluders_need_a_plate(small_scene):
-    path = small_scene.parent / "no_plate.yaml"
-    path.write_text(small_scene.read_text() + "background:\n" + WALL)
-    with pytest.raises(ConfigError, match=r"background\.occluders.*plate"):
-        load_scene(path)
+# that occluders need a plate: tests/simgen/test_parked.py (with the parked vehicles)
 
 
 def test_a_bad_occluder_is_refused_naming_its_field(walled_scenes):

@@ -26,10 +26,13 @@ def parked_scene(small_scene):
     return path
 
 
-def test_parked_vehicles_need_a_plate(small_scene):
+@pytest.mark.parametrize("key", ["parked", "occluders"])
+def test_the_plates_own_objects_need_a_plate(small_scene, key):
+    from tests.simgen.test_occluders import WALL
+
     path = small_scene.parent / "no_plate.yaml"
-    path.write_text(small_scene.read_text() + "background:\n" + PARKED)
-    with pytest.raises(ConfigError, match=r"background\.parked.*plate"):
+    path.write_text(small_scene.read_text() + "background:\n" + {"parked": PARKED, "occluders": WALL}[key])
+    with pytest.raises(ConfigError, match=rf"background\.{key}.*plate"):
         load_scene(path)
 
 
