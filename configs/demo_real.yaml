@@ -1,8 +1,9 @@
 # The CPU config of `make demo-real` (scripts/demo_real.py): scene A's REAL view (scenes/A_real.yaml: the
 # official calibration, a plate built from the real stills, detailed vehicles with sky-reflecting glass,
 # lamps, number plates and contact shadows), rendered at half size (960x540, `camera.render_scale: 0.5`).
-# The network sees rows 60-540 (`crop`: no labelled vehicle reaches above row 85) resized to 640x320, and
-# runs unchanged on the real 1920x1080 frames (the crop is a fraction, the camera each frame's own).
+# The network sees rows 81-540 (`crop`: above them only vehicles beyond ~170 m) resized to 640x320 and
+# stretched to give the far rows more pixels (`far_stretch`), and runs unchanged on the real 1920x1080 frames
+# (the crop is a fraction, the stretch a pixel map of the input, the camera each frame's own).
 # Same network and losses as configs/demo.yaml; trained on the synthetic frames (round 0), then fine-tuned
 # with the pseudo-labels of the unlabelled real frames mixed in (round 1, scripts/demo_real.py).
 seed: 0
@@ -10,7 +11,11 @@ data:
   train: [{root: runs/demo-real/data, split: train}]
   val: [{root: runs/demo-real/data, split: val}]
   input_size: [640, 320]
-  crop: [0.0, 0.1111, 1.0, 1.0]  # (left, top, right, bottom) fractions: rows 60-540 of 540
+  crop: [0.0, 0.15, 1.0, 1.0]  # (left, top, right, bottom) fractions: rows 81-540 of 540
+  # the input's top row 1.3x larger about column 0.35 of its width, the bottom row 1.3x flatter: on the val split the
+  # cars within 120 m found at 3D IoU 0.5 79 % -> 85 %, at 100-120 m 50 % -> 69 % (round 0, float32, seed 0; the crop
+  # alone 79 %, 53 %); docs/synthetic_to_real.md, "More rows for the far road"
+  far_stretch: [1.3, 0.35]
   resize: resize
   max_objects: 64
   workers: 2

@@ -177,7 +177,7 @@ def pipeline_parts(pred, image, P, warmup: int, repeat: int) -> tuple[dict, dict
     from centerloc3d.engine.inference import _bare_sample
 
     def preprocess():
-        s = to_input_size(_bare_sample(image, P), pred.input_size, pred.resize, pred.crop)
+        s = to_input_size(_bare_sample(image, P), pred.input_size, pred.resize, pred.crop, pred.far_stretch)
         return s, torch.stack([normalize_image(s.image)])
 
     s, x = preprocess()

@@ -113,6 +113,8 @@ class SVLD3DDataset(Dataset):
         input_size: network input ``(W, H)``, multiples of 32.
         resize: ``'letterbox'`` (official) or ``'resize'``.
         crop: ``(left, top, right, bottom)`` fractions of each image kept before the resize, or None (all).
+        far_stretch: ``(top, center)`` of the stretch after the resize that gives the far rows more pixels
+            (:func:`~centerloc3d.data.transforms.far_stretch_matrix`), or None.
         augment: :class:`AugmentConfig` or None (evaluation).
         max_objects: objects per image in the targets.
         centroid: ``'projected_center'`` or ``'label'`` (see :func:`sample_from_labels`).
@@ -126,13 +128,14 @@ class SVLD3DDataset(Dataset):
 
     def __init__(self, sources, input_size=(512, 512), resize: str = "letterbox", augment: AugmentConfig | None = None,
                  max_objects: int = 128, centroid: str = "projected_center", seed: int = 0, num_classes: int = 3,
-                 crop=None):
+                 crop=None, far_stretch=None):
         self.sources = [s if isinstance(s, Source) else Source(**s) for s in sources]
         self.input_size = tuple(int(v) for v in input_size)
         if any(v % 32 for v in self.input_size):
             raise ValueError(f"input_size {self.input_size} must be multiples of 32")
         self.resize, self.augment_cfg, self.max_objects = resize, augment, max_objects
         self.crop = None if crop is None else crop_box((1.0, 1.0), crop)  # checked: fractions
+        self.far_stretch = None if far_stretch is None else tuple(float(v) for v in far_stretch)
         self.centroid, self.seed, self.num_classes = centroid, seed, num_classes
         self.epoch = 0
         self.skipped: list[str] = []
@@ -200,7 +203,7 @@ class SVLD3DDataset(Dataset):
             sample = augment(sample, self.augment_cfg, rng)
             if self.augment_cfg.zoom > 0 and rng.random() < self.augment_cfg.zoom:  # no draw when off: runs unchanged
                 crop = zoom_window(crop if crop is not None else (0.0, 0.0, 1.0, 1.0), self.augment_cfg.zoom_scale, rng)
-        return to_input_size(sample, self.input_size, self.resize, crop)
+        return to_input_size(sample, self.input_size, self.resize, crop, self.far_stretch)
 
     def __getitem__(self, index: int):
         """Item ``index``; when its image fails to load, the next readable one (recorded in :attr:`unreadable`

@@ -59,23 +59,55 @@ def random_perspective_matrix(size, strength: float, rng: np.random.Generator) -
     return cv2.getPerspectiveTransform(src, dst).astype(np.float64)
 
 
+def local_scales(A: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``(N,)`` local linear scale ``sqrt|det J|`` of the pixel map ``A (3, 3)`` at source pixels ``points (N, 2)``
+    (J the map's 2x2 Jacobian there; one number for an affine map)."""
+    p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    w = p @ A[2, :2] + A[2, 2]                                             # (N,)
+    out = apply_homography(A, p)                                           # (N, 2)
+    J = (A[None, :2, :2] - out[:, :, None] * A[None, 2:3, :2]) / w[:, None, None]
+    return np.sqrt(np.abs(np.linalg.det(J)))
+
+
+def _reduce_first(image: np.ndarray, A: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """``image`` reduced by ``scale`` with ``INTER_AREA`` and the rest of the map ``A`` (``A`` = rest @ reduction)."""
+    h, w = image.shape[:2]
+    sw, sh = max(1, int(round(w * scale))), max(1, int(round(h * scale)))
+    small = cv2.resize(image, (sw, sh), interpolation=cv2.INTER_AREA)
+    return small, A @ np.linalg.inv(resize_matrix((w, h), (sw, sh)))
+
+
 def warp_image(image: np.ndarray, A: np.ndarray, out_size, border_value=(0, 0, 0)) -> np.ndarray:
     """Resample ``image`` by the pixel map ``A`` into ``out_size (W, H)``.
 
     A strong reduction is first done with ``INTER_AREA`` (no aliasing); the
     rest of the map is applied by ``warpPerspective``. The composition is
-    exact: the content moves by ``A``.
+    exact: the content moves by ``A``. A projective map that reduces strongly
+    (``data.far_stretch``: a scale that changes across the image) is
+    warped at twice the output size (after an ``INTER_AREA`` reduction where
+    even its largest scale reduces), then halved with ``INTER_AREA``, so that
+    where it reduces most it still averages instead of skipping pixels.
     """
     W, H = (int(v) for v in out_size)
-    scale = float(np.sqrt(abs(np.linalg.det(A[:2, :2])) / max(A[2, 2] ** 2, 1e-12)))
-    if scale < 0.7 and abs(A[2, 0]) < 1e-12 and abs(A[2, 1]) < 1e-12:
-        h, w = image.shape[:2]
-        sw, sh = max(1, int(round(w * scale))), max(1, int(round(h * scale)))
-        small = cv2.resize(image, (sw, sh), interpolation=cv2.INTER_AREA)
-        S = resize_matrix((w, h), (sw, sh))
-        image, A = small, A @ np.linalg.inv(S)
-    return cv2.warpPerspective(image, A, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                               borderValue=border_value)
+    projective = abs(A[2, 0]) > 1e-12 or abs(A[2, 1]) > 1e-12
+    if not projective:
+        scale = float(np.sqrt(abs(np.linalg.det(A[:2, :2])) / max(A[2, 2] ** 2, 1e-12)))
+        if scale < 0.7:
+            image, A = _reduce_first(image, A, scale)
+        return cv2.warpPerspective(image, A, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                                   borderValue=border_value)
+    corners = apply_homography(np.linalg.inv(A), np.array([[0, 0], [W - 1, 0], [0, H - 1], [W - 1, H - 1]], float))
+    scales = local_scales(A, corners)
+    if scales.min() >= 0.7:
+        return cv2.warpPerspective(image, A, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                                   borderValue=border_value)
+    twice = resize_matrix((W, H), (2 * W, 2 * H))
+    A = twice @ A  # into an image twice the output size: its largest scale is 2 x scales.max()
+    if 2.0 * scales.max() < 0.7:
+        image, A = _reduce_first(image, A, 2.0 * float(scales.max()))
+    big = cv2.warpPerspective(image, A, (2 * W, 2 * H),
+                              flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=border_value)
+    return cv2.resize(big, (W, H), interpolation=cv2.INTER_AREA)
 
 
 def warp_sample(sample: Sample, A: np.ndarray, out_size, border_value=(0, 0, 0), mirror: bool = False) -> Sample:
@@ -108,23 +140,52 @@ def crop_box(size, crop) -> tuple[float, float, float, float]:
     return left * w, top * h, right * w, bottom * h
 
 
-def input_matrix(size, input_size, mode: str = "letterbox", crop=None) -> np.ndarray:
+def far_stretch_matrix(input_size, top: float, center: float) -> np.ndarray:
+    """A projective stretch of an image of ``input_size (W, H)`` onto itself that gives its far (top) rows more pixels.
+
+    In edge coordinates (x, y) in [0, W] x [0, H], with ``D(y) = (1 + (top - 1) y / H) / top``:
+    ``x' = (x - c) / D(y) + c`` (``c = center * W``) and ``y' = y / D(y)``. The bottom row keeps its place and
+    width (D = 1) and is compressed vertically ``top`` times; the top row is magnified ``top`` times in both
+    directions about the column ``c`` (what lies beyond the frame's edges there is cut); lines stay lines. On a
+    roadside view whose road runs up to its horizon the far vehicles get ``top / (1 + (top - 1) t)^2`` times
+    the rows (t = y / H: 1.3x at t = 0.16 for ``top`` 1.5) and the near ones fewer. ``top = 1`` is the identity.
+
+    Returns:
+        ``(3, 3)`` pixel map (pixel centres at integers, like every map here).
+    """
+    W, H = (float(v) for v in input_size)
+    a, c = float(top) - 1.0, float(center) * W
+    edges = np.array([[1.0, c * a / (top * H), c / top - c], [0.0, 1.0, 0.0], [0.0, a / (top * H), 1.0 / top]])
+    to_edges = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])
+    return np.linalg.inv(to_edges) @ edges @ to_edges
+
+
+def input_matrix(size, input_size, mode: str = "letterbox", crop=None, far_stretch=None) -> np.ndarray:
     """The pixel map ``(3, 3)`` from an image of ``size (w, h)`` to the network input ``input_size (W, H)``.
 
     ``crop`` (fractions ``(left, top, right, bottom)``, see :func:`crop_box`) first keeps only that part of
     the image (e.g. the rows above the region's far end, which hold no vehicle, are cut); ``mode`` then
-    fits it in by ``letterbox`` (official; uniform scale, padding) or ``resize`` (anisotropic scale).
+    fits it in by ``letterbox`` (official; uniform scale, padding) or ``resize`` (anisotropic scale);
+    ``far_stretch`` ``(top, center)`` (``data.far_stretch``, or None) then applies :func:`far_stretch_matrix`.
     """
     if mode not in ("letterbox", "resize"):
         raise ValueError(f"resize mode must be 'letterbox' or 'resize', got {mode!r}")
     x0, y0, x1, y1 = crop_box(size, crop if crop is not None else (0.0, 0.0, 1.0, 1.0))
     shift = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])  # a shift moves edges and centres alike
     fit = letterbox_matrix if mode == "letterbox" else resize_matrix
-    return fit((x1 - x0, y1 - y0), input_size) @ shift
+    A = fit((x1 - x0, y1 - y0), input_size) @ shift
+    if far_stretch is not None:
+        top, center = (float(v) for v in far_stretch)
+        if not (1.0 <= top <= 4.0 and 0.0 <= center <= 1.0):
+            raise ValueError(f"far_stretch must be (top, center) with 1 <= top <= 4 and 0 <= center <= 1, "
+                             f"got {tuple(far_stretch)}")
+        A = far_stretch_matrix(input_size, top, center) @ A
+    return A
 
 
-def to_input_size(sample: Sample, input_size, mode: str = "letterbox", crop=None) -> Sample:
+def to_input_size(sample: Sample, input_size, mode: str = "letterbox", crop=None, far_stretch=None) -> Sample:
     """Bring a sample to the network's input size by ``letterbox`` (official; grey padding) or ``resize``,
-    after an optional ``crop`` (fractions ``(left, top, right, bottom)`` of the image, see :func:`input_matrix`)."""
-    A = input_matrix(sample.size, input_size, mode, crop)
+    after an optional ``crop`` (fractions ``(left, top, right, bottom)`` of the image) and before an optional
+    ``far_stretch`` (see :func:`input_matrix`)."""
+    A = input_matrix(sample.size, input_size, mode, crop, far_stretch)
     return warp_sample(sample, A, input_size, border_value=(128, 128, 128) if mode == "letterbox" else (0, 0, 0))

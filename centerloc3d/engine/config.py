@@ -35,6 +35,11 @@ class DataSection:
     resize: str = field(default="letterbox", metadata=spec(choices=("letterbox", "resize")))
     crop: tuple[float, ...] | None = field(default=None, metadata=spec(ge=0, le=1, length=4, doc=(
         "(left, top, right, bottom) fractions of each image kept before the resize (train, eval, predict)")))
+    far_stretch: tuple[float, ...] | None = field(default=None, metadata=spec(ge=0, le=4, length=2, doc=(
+        "(top, center): after the resize, a projective stretch that magnifies the top row top times (1-4) about "
+        "the column at fraction center (0-1) of the input width and compresses the bottom row top times "
+        "vertically, so the far vehicles get more rows (data/transforms.py far_stretch_matrix; not the paper's); "
+        "train, eval and predict alike")))
     max_objects: int = field(default=128, metadata=spec(ge=1))
     centroid: str = field(default="projected_center", metadata=spec(choices=("projected_center", "label")))
     workers: int = field(default=2, metadata=spec(ge=0, le=64))
@@ -48,6 +53,10 @@ class DataSection:
             left, top, right, bottom = self.crop
             if not (left < right and top < bottom):
                 raise ValueError(f"data.crop {list(self.crop)}: needs left < right and top < bottom")
+        if self.far_stretch is not None:
+            top, center = self.far_stretch
+            if not (1 <= top and center <= 1):
+                raise ValueError(f"data.far_stretch {list(self.far_stretch)}: needs top >= 1 and 0 <= center <= 1")
 
 
 @dataclass(frozen=True)

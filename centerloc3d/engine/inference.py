@@ -52,6 +52,7 @@ class Predictor:
         input_size: ``(W, H)`` of the network input.
         resize: ``'letterbox'`` or ``'resize'`` (as in training).
         crop: ``(left, top, right, bottom)`` fractions of each image kept before the resize (as in training), or None.
+        far_stretch: ``(top, center)`` of the stretch after the resize (``data.far_stretch``, as in training), or None.
         K, score_threshold, one_class_per_peak, placement: decoding settings (see :func:`~centerloc3d.decode.decode`).
         size_scale: ``{class: (l, w, h) factors}``, the camera's size calibration (``eval.size_scale``), or None.
         size_anchor: what the size calibration keeps of a box, ``'bottom'`` or ``'centroid'`` (``eval.size_anchor``).
@@ -68,6 +69,7 @@ class Predictor:
     input_size: tuple[int, int]
     resize: str = "letterbox"
     crop: tuple[float, float, float, float] | None = None
+    far_stretch: tuple[float, float] | None = None
     K: int = 100
     score_threshold: float = 0.1
     one_class_per_peak: bool = False
@@ -103,6 +105,7 @@ class Predictor:
         data, ev = cfg.get("data", {}), cfg.get("eval", {})
         kw = dict(input_size=tuple(data.get("input_size", (512, 512))), resize=data.get("resize", "letterbox"),
                   crop=None if data.get("crop") is None else tuple(data["crop"]),
+                  far_stretch=None if data.get("far_stretch") is None else tuple(data["far_stretch"]),
                   K=ev.get("K", 100), score_threshold=(ev["predict_threshold"] if operating_point
                                                        and ev.get("predict_threshold") is not None
                                                        else ev.get("score_threshold", 0.1)),
@@ -150,16 +153,18 @@ class Predictor:
     def __call__(self, images: list[np.ndarray], P: list[np.ndarray]) -> list[Detections]:
         """Detections of uint8 RGB ``images`` whose cameras are ``P`` (each ``(3, 4)``, original pixels)."""
         self.last_seconds = 0.0
-        dets = self._view(images, P, self.crop)
+        dets = self._view(images, P, self.crop, self.far_stretch)
         if self.far_view is None:
             return dets
         far = self._view(images, P, self.far_view.crop)
         return [merge_views(d, f, p, crop_box((im.shape[1], im.shape[0]), self.far_view.crop), self.far_view)
                 for d, f, p, im in zip(dets, far, P, images)]
 
-    def _view(self, images, P, crop) -> list[Detections]:
-        """The detections of one view: each image's ``crop`` resized to the input size (``last_seconds`` += its time)."""
-        samples = [to_input_size(_bare_sample(im, p), self.input_size, self.resize, crop) for im, p in zip(images, P)]
+    def _view(self, images, P, crop, far_stretch=None) -> list[Detections]:
+        """The detections of one view: each image's ``crop`` resized to the input size (then ``far_stretch``;
+        ``last_seconds`` += its time)."""
+        samples = [to_input_size(_bare_sample(im, p), self.input_size, self.resize, crop, far_stretch)
+                   for im, p in zip(images, P)]
         x = torch.stack([normalize_image(s.image) for s in samples])
         t0 = time.perf_counter()
         out = self.runner(x)

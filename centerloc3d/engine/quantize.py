@@ -46,6 +46,7 @@ def calibration_inputs(root, checkpoint, input_size, frames: int = DEFAULT_CALIB
     data = cfg.get("data", {})
     resize = data.get("resize", "letterbox")
     crop = None if data.get("crop") is None else tuple(data["crop"])
+    stretch = None if data.get("far_stretch") is None else tuple(data["far_stretch"])
     try:
         dataset = SVLD3DDataset([Source(str(root), split=split)], input_size=tuple(input_size), resize=resize,
                                 crop=crop, augment=None)
@@ -60,7 +61,7 @@ def calibration_inputs(root, checkpoint, input_size, frames: int = DEFAULT_CALIB
         except (OSError, ValueError) as exc:
             dataset.report_unreadable(dataset.entries[i].image, str(exc))
             continue
-        s = to_input_size(_bare_sample(sample.image, sample.P), tuple(input_size), resize, crop)
+        s = to_input_size(_bare_sample(sample.image, sample.P), tuple(input_size), resize, crop, stretch)
         x = torch.stack([normalize_image(s.image)])
         inputs.append(np.ascontiguousarray(x.numpy(), dtype=np.float32))
         used.append(str(dataset.entries[i].image))

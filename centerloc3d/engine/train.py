@@ -75,8 +75,8 @@ def build_datasets(cfg: TrainConfig, allow_shared_val: bool = False):
     ``allow_shared_val`` (benchmarks that only time steps on one small folder).
     """
     d = cfg.data
-    common = dict(input_size=d.input_size, resize=d.resize, crop=d.crop, max_objects=d.max_objects, centroid=d.centroid,
-                  seed=cfg.seed)
+    common = dict(input_size=d.input_size, resize=d.resize, crop=d.crop, far_stretch=d.far_stretch,
+                  max_objects=d.max_objects, centroid=d.centroid, seed=cfg.seed)
     train = SVLD3DDataset(_sources(d.train), augment=cfg.augment.to_augment(), **common)
     if d.val:
         val = SVLD3DDataset(_sources(d.val), augment=None, **common)
