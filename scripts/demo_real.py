@@ -230,11 +230,17 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
     lifted box's (m), for every vehicle found in 2D. A proxy for real 3D labels, as good as a by-eye rectangle, and
     biased: lifted from exact silhouettes of generated cars it is 0.1-0.3 m too far and 0.89-0.98 too small
     (``scripts/lift_bias.py``). So ``found_3d_official`` counts the same against a second proxy: each car lifted with
-    the mean size of the official labels of its carriageway (:func:`official_car_sizes`; -1 without them).
+    the mean size of the official labels of its carriageway (:func:`official_car_sizes`; -1 without them). Both stand
+    too far against official labels (+0.45 / +0.51 m median on the 16 official cars of the excerpt,
+    :mod:`centerloc3d.annotate.anchor_check`): ``found_3d_official_like`` counts against a third, the chain that puts a
+    rectangle's box where the labellers put theirs (3D IoU 0.72 with them, +0.20 m): lifted with ``fit_scale``, sized
+    by the factors mean(labels) / mean(lifted) of the excerpt, re-placed from its 2D centroid at the new half height
+    (``scale_boxes(..., 'centroid')``).
     """
+    from centerloc3d.annotate.anchor_check import anchor_check
     from centerloc3d.annotate.lift import lift_frame
-    from centerloc3d.geometry import boxes_from_vertices
-    from centerloc3d.io.svld3d import read_annotation, read_calibration
+    from centerloc3d.geometry import boxes_from_vertices, project_points, scale_boxes
+    from centerloc3d.io.svld3d import read_annotation, read_calibration, read_flat_list
     from centerloc3d.metrics.hand_boxes import match_hand_boxes, read_hand_boxes
     from centerloc3d.metrics.iou import iou3d
     from centerloc3d.scene import load_scene
@@ -242,9 +248,13 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
     road = load_scene(SCENE).road
     camera = read_calibration(official_calibration(), (1920, 1080))
     official = official_car_sizes(road, camera)
+    factors = (anchor_check(camera, [o for _, _, objs in read_flat_list(OFFICIAL_EXCERPT) for o in objs])["factors"]
+               if official else None)
     out = {"frames": {}, "vehicles": 0, "found": 0, "false_positives": 0, "within": along, "vehicles_within": 0,
            "found_3d": 0, "along_error_m": [],
            "found_3d_official": 0 if official else -1, "within_official": 0, "official_sizes": official,
+           "found_3d_official_like": 0 if official else -1, "within_official_like": 0,
+           "official_like_factors": None if factors is None else [float(f) for f in factors],
            "by_direction": {d: {"vehicles": 0, "found": 0, "vehicles_within": 0, "found_3d": 0}
                             for d in ("toward", "away", "parked")}}
     for frame, boxes in read_hand_boxes(BOXES_2D).items():
@@ -262,6 +272,9 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
                      for b, t in zip(lifted, boxes["types"])]
             lifted_official = boxes_from_vertices(np.stack([o.vertex3d for o in lift_frame(
                 camera, boxes["vehicles"], boxes["types"], dims=sizes)]))
+            centre, dims, _, _ = scale_boxes(camera.P, project_points(camera.P, lifted[:, :3]), lifted[:, :3],
+                                             lifted[:, 3:6], np.broadcast_to(factors, lifted[:, 3:6].shape), "centroid")
+            official_like = np.concatenate([centre, dims, lifted[:, 6:]], 1)
         matched = dict(m["pairs"])
 
         def hit(truth, k):  # the detection that found vehicle k in 2D has 3D IoU >= 0.5 with truth[k]
@@ -282,6 +295,9 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
             if official and lifted_official[k, 1] <= along:
                 out["within_official"] += 1
                 out["found_3d_official"] += int(hit(lifted_official, k))
+            if official and official_like[k, 1] <= along:
+                out["within_official_like"] += 1
+                out["found_3d_official_like"] += int(hit(official_like, k))
         out["frames"][frame] = frame_out
         for k in ("vehicles", "found", "false_positives", "vehicles_within", "found_3d"):
             out[k] += frame_out[k]
@@ -354,6 +370,11 @@ def print_real_2d(boxes: dict) -> None:
         print(f"   in 3D, against the hand boxes lifted with the official labels' mean car size of their carriageway "
               f"({OFFICIAL_EXCERPT.name}: {sizes} m): {boxes['found_3d_official']} of {boxes['within_official']} "
               f"vehicles within {boxes['within']:.0f} m at 3D IoU >= 0.5")
+    if boxes.get("official_like_factors"):
+        print(f"   in 3D, against the hand boxes lifted as official labels are placed (fit-scale, sizes x "
+              f"{', '.join(f'{f:.3f}' for f in boxes['official_like_factors'])}, re-placed from the 2D centroid; "
+              f"the chain of centerloc3d.annotate.anchor_check): {boxes['found_3d_official_like']} of "
+              f"{boxes['within_official_like']} vehicles within {boxes['within']:.0f} m at 3D IoU >= 0.5")
 
 
 def operating_point_line(metrics_file: Path) -> str:

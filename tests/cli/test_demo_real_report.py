@@ -99,6 +99,46 @@ def test_boxes_lifted_with_the_official_sizes_as_detections_are_all_found_agains
     assert report["found_3d_official"] == expected >= 12
 
 
+def test_the_official_like_proxy_is_the_anchor_checks_chain_and_its_own_boxes_are_all_found(tmp_path, demo_real):
+    """The third proxy: each hand box lifted with fit_scale, sized by the excerpt's factors (those of
+    centerloc3d.annotate.anchor_check, computed here by hand from its labels) and re-placed from its 2D centroid at
+    the new half height; detections that ARE those boxes are found in 3D wherever they are found in 2D."""
+    from centerloc3d.annotate.anchor_check import label_boxes
+    from centerloc3d.geometry import backproject_points, boxes_from_vertices
+    from centerloc3d.io.svld3d import read_flat_list
+
+    camera = read_calibration(demo_real.official_calibration(), (1920, 1080))
+    cars = [o for _, _, objs in read_flat_list(demo_real.OFFICIAL_EXCERPT) for o in objs if o.type == "Car"]
+    rects = [(x, y, x + w, y + h) for x, y, w, h in (np.asarray(o.bbox2d, float) for o in cars)]
+    lifted = boxes_from_vertices(np.stack([o.vertex3d for o in lift_frame(camera, rects, ["Car"] * len(cars),
+                                                                          fit_scale=True)]))
+    factors = label_boxes(camera, cars)[:, 3:6].mean(0) / lifted[:, 3:6].mean(0)
+    (tmp_path / "Annotations").mkdir()
+    expected = within = 0
+    for frame, b in read_hand_boxes(demo_real.BOXES_2D).items():
+        dets = lift_frame(camera, b["vehicles"], b["types"], fit_scale=True)
+        for o, rect in zip(dets, b["vehicles"]):
+            box = boxes_from_vertices(o.vertex3d[None])[0]
+            dims = box[3:6] * factors
+            centroid = project_points(camera.P, box[None, :3])
+            centre = backproject_points(camera.P, centroid, dims[2] / 2)[0]  # on the same ray, at the new half height
+            o.vertex3d = box_vertices(centre, dims, 0.0, o.perspective)
+            o.dims, o.extra["score"] = dims, "0.9"
+            uv = camera.project(o.vertex3d)
+            near = centre[1] <= 120.0
+            within += near
+            expected += near and iou2d(np.r_[rect[:2], rect[2:] - rect[:2]][None],
+                                       np.r_[uv.min(0), uv.max(0) - uv.min(0)][None])[0, 0] >= 0.5
+        _write(tmp_path, frame, dets)
+    report = demo_real.real_2d_report(tmp_path)
+    assert np.allclose(report["official_like_factors"], factors)
+    assert report["within_official_like"] == within >= 16
+    assert report["found_3d_official_like"] == expected >= 12
+    # and they stand nearer than the fit-scale lifts, as the official labels stand nearer than their own rectangles'
+    # lifts (+0.45 m median on the excerpt, scripts/size_anchor.py)
+    assert np.median(report["along_error_m"]) < -0.1
+
+
 def test_an_override_is_json_or_a_yaml_file_and_a_bad_one_names_what_is_wrong(tmp_path, demo_real, monkeypatch):
     import argparse
 
