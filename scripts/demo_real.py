@@ -235,11 +235,11 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
     :mod:`centerloc3d.annotate.anchor_check`): ``found_3d_official_like`` counts against a third, the chain that puts a
     rectangle's box where the labellers put theirs (3D IoU 0.72 with them, +0.20 m): lifted with ``fit_scale``, sized
     by the factors mean(labels) / mean(lifted) of the excerpt, re-placed from its 2D centroid at the new half height
-    (``scale_boxes(..., 'centroid')``).
+    (:func:`centerloc3d.annotate.anchor_check.calibrated_boxes` with ``centroid``).
     """
-    from centerloc3d.annotate.anchor_check import anchor_check
+    from centerloc3d.annotate.anchor_check import anchor_check, calibrated_boxes
     from centerloc3d.annotate.lift import lift_frame
-    from centerloc3d.geometry import boxes_from_vertices, project_points, scale_boxes
+    from centerloc3d.geometry import boxes_from_vertices
     from centerloc3d.io.svld3d import read_annotation, read_calibration, read_flat_list
     from centerloc3d.metrics.hand_boxes import match_hand_boxes, read_hand_boxes
     from centerloc3d.metrics.iou import iou3d
@@ -272,9 +272,7 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
                      for b, t in zip(lifted, boxes["types"])]
             lifted_official = boxes_from_vertices(np.stack([o.vertex3d for o in lift_frame(
                 camera, boxes["vehicles"], boxes["types"], dims=sizes)]))
-            centre, dims, _, _ = scale_boxes(camera.P, project_points(camera.P, lifted[:, :3]), lifted[:, :3],
-                                             lifted[:, 3:6], np.broadcast_to(factors, lifted[:, 3:6].shape), "centroid")
-            official_like = np.concatenate([centre, dims, lifted[:, 6:]], 1)
+            official_like = calibrated_boxes(camera, lifted, factors, "centroid")
         matched = dict(m["pairs"])
 
         def hit(truth, k):  # the detection that found vehicle k in 2D has 3D IoU >= 0.5 with truth[k]

@@ -34,6 +34,17 @@ def label_boxes(camera, objects) -> np.ndarray:
     return boxes_from_vertices(np.stack(vertices)).reshape(-1, 7) if vertices else np.zeros((0, 7))
 
 
+def calibrated_boxes(camera, boxes: np.ndarray, factors, anchor: str) -> np.ndarray:
+    """``(N, 7)`` road-aligned ``boxes (N, 7)`` sized by ``factors (3,)`` (l, w, h) and placed by ``anchor``
+    (:func:`~centerloc3d.geometry.scale_boxes`: ``'bottom'`` keeps the bottom face's centre, ``'centroid'`` the 2D
+    centroid, back-projected at the new half height): what ``calibrate-sizes`` does to a decoded box."""
+    from ..geometry import project_points, scale_boxes
+
+    centre, dims, _, _ = scale_boxes(camera.P, project_points(camera.P, boxes[:, :3]), boxes[:, :3], boxes[:, 3:6],
+                                     np.broadcast_to(np.asarray(factors, dtype=np.float64), boxes[:, 3:6].shape), anchor)
+    return np.concatenate([centre, dims, boxes[:, 6:]], 1)
+
+
 def anchor_check(camera, objects, vehicle_type: str = "Car") -> dict:
     """The calibration chain on the labels of ``objects`` (one camera's :class:`~centerloc3d.io.svld3d.ObjectLabel`)
     of ``vehicle_type``.
@@ -43,7 +54,7 @@ def anchor_check(camera, objects, vehicle_type: str = "Car") -> dict:
     "raw" and each anchor of SIZE_ANCHORS: {"boxes": (N, 7), "iou": (N,) 3D IoU with the label, "along_m": (N,)
     centre minus the label's along the road (y, m)}}``. Raises ValueError without a label of the type.
     """
-    from ..geometry import boxes_from_vertices, project_points, scale_boxes
+    from ..geometry import boxes_from_vertices
     from ..metrics.iou import iou3d
     from .lift import lift_frame
 
@@ -62,9 +73,6 @@ def anchor_check(camera, objects, vehicle_type: str = "Car") -> dict:
     foot = camera.center[:2]
     out = {"range_m": np.hypot(*(labels[:, :2] - foot).T), "labels": labels, "lifted": lifted, "factors": factors,
            "raw": scored(lifted)}
-    centroid2d = project_points(camera.P, lifted[:, :3])
     for anchor in SIZE_ANCHORS:
-        centre, dims, _, _ = scale_boxes(camera.P, centroid2d, lifted[:, :3], lifted[:, 3:6],
-                                         np.broadcast_to(factors, lifted[:, 3:6].shape), anchor)
-        out[anchor] = scored(np.concatenate([centre, dims, lifted[:, 6:]], 1))
+        out[anchor] = scored(calibrated_boxes(camera, lifted, factors, anchor))
     return out
