@@ -89,25 +89,24 @@ def warp_image(image: np.ndarray, A: np.ndarray, out_size, border_value=(0, 0, 0
     where it reduces most it still averages instead of skipping pixels.
     """
     W, H = (int(v) for v in out_size)
-    projective = abs(A[2, 0]) > 1e-12 or abs(A[2, 1]) > 1e-12
-    if not projective:
+
+    def warp(img, M, size):
+        return cv2.warpPerspective(img, M, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                                   borderValue=border_value)
+
+    if abs(A[2, 0]) < 1e-12 and abs(A[2, 1]) < 1e-12:  # affine: one scale everywhere
         scale = float(np.sqrt(abs(np.linalg.det(A[:2, :2])) / max(A[2, 2] ** 2, 1e-12)))
         if scale < 0.7:
             image, A = _reduce_first(image, A, scale)
-        return cv2.warpPerspective(image, A, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                                   borderValue=border_value)
+        return warp(image, A, (W, H))
     corners = apply_homography(np.linalg.inv(A), np.array([[0, 0], [W - 1, 0], [0, H - 1], [W - 1, H - 1]], float))
     scales = local_scales(A, corners)
     if scales.min() >= 0.7:
-        return cv2.warpPerspective(image, A, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                                   borderValue=border_value)
-    twice = resize_matrix((W, H), (2 * W, 2 * H))
-    A = twice @ A  # into an image twice the output size: its largest scale is 2 x scales.max()
+        return warp(image, A, (W, H))
+    A = resize_matrix((W, H), (2 * W, 2 * H)) @ A  # into an image twice the output size: largest scale 2 x scales.max()
     if 2.0 * scales.max() < 0.7:
         image, A = _reduce_first(image, A, 2.0 * float(scales.max()))
-    big = cv2.warpPerspective(image, A, (2 * W, 2 * H),
-                              flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=border_value)
-    return cv2.resize(big, (W, H), interpolation=cv2.INTER_AREA)
+    return cv2.resize(warp(image, A, (2 * W, 2 * H)), (W, H), interpolation=cv2.INTER_AREA)
 
 
 def warp_sample(sample: Sample, A: np.ndarray, out_size, border_value=(0, 0, 0), mirror: bool = False) -> Sample:
