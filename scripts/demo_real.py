@@ -432,6 +432,9 @@ def main(argv=None) -> int:
     ap.add_argument("--lift-frames", nargs="+", metavar="FRAME", default=None,
                     help="round 1 on these unlabelled real frames' hand-drawn boxes (scenes/labels/A_real_frames_2d.yaml) "
                          "lifted to 3D (centerloc3d data lift) instead of pseudo-labels, e.g. session0_center_005213")
+    ap.add_argument("--pseudo-option", action="append", default=[], metavar="ARG",
+                    help="one more argument of 'centerloc3d pseudo-label' (repeatable; ablations), e.g. "
+                         "--pseudo-option=--no-ignore-regions --pseudo-option=--no-scene-sizes")
     ap.add_argument("--report", metavar="PREDICTIONS", default=None,
                     help="only print the hand-drawn-box report of a predictions folder (centerloc3d predict --out) of "
                          "the real frames, at the demo's score threshold, and exit")
@@ -493,7 +496,7 @@ def main(argv=None) -> int:
         print("== 5. pseudo-labels on the unlabelled real frames, then round 1 (synthetic + pseudo-labelled real)",
               flush=True)
         sh(bindir / "centerloc3d", "pseudo-label", "--checkpoint", best, "--calib", calib, unlabelled_input(),
-           "--out", OUT / "pseudo", "--score-threshold", PSEUDO_THRESHOLD, "--road-scene", scene)
+           "--out", OUT / "pseudo", "--score-threshold", PSEUDO_THRESHOLD, "--road-scene", scene, *args.pseudo_option)
         real_source, round1_name = OUT / "pseudo", "round 1 (+ pseudo-labels)"
     if args.lift_frames or not args.no_pseudo:
         round1 = OUT / "train"

@@ -395,7 +395,7 @@ class Store:
             annotation = Annotation(filename=f"{IMAGES}/{frame.image.name}", calibfile=f"{CALIB}/{calib.name}",
                                     size=(*camera.image_size, 3), objects=[])
         annotation = Annotation(filename=annotation.filename, calibfile=annotation.calibfile,
-                                size=annotation.size, objects=objects)
+                                size=annotation.size, objects=objects, ignore=annotation.ignore)  # regions kept
         target = self.inside(frame.annotation)
         backup = None
         if target.is_file():

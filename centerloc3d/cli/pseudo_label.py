@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from .predict import add_camera_arguments, camera_kwargs
 
+IGNORE_THRESHOLD = 0.1  # least score of a removed detection kept as an ignore region (the decoding's usual 0.1)
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("pseudo-label", help="label unlabelled frames with a checkpoint's confident detections that pass "
@@ -23,6 +25,15 @@ def add_parser(sub) -> None:
     p.add_argument("--max-reprojection", type=float, default=0.15,
                    help="regressed vs projected vertices, mean distance / 2D box diagonal (default 0.15)")
     p.add_argument("--max-overlap", type=float, default=0.3, help="largest footprint IoU with a kept detection (default 0.3)")
+    p.add_argument("--ignore-threshold", type=float, default=IGNORE_THRESHOLD,
+                   help="a detection the checks remove that scores at least this becomes an ignore region of its frame "
+                        "(no 'no vehicle here' is trained there; default %(default)s, or the --score-threshold when "
+                        "lower)")
+    p.add_argument("--no-ignore-regions", action="store_true",
+                   help="write no ignore regions: removed detections are background in training")
+    p.add_argument("--no-scene-sizes", action="store_true",
+                   help="check sizes against the type's prior alone, not times the road scene's size factors "
+                        "(its carriageways' size_scale and the traffic's size_jitter)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -31,7 +42,7 @@ def checks_from_args(args, image_size=None):
     """The :class:`~centerloc3d.engine.pseudo_label.PseudoLabelChecks` of the command line."""
     from ..engine.pseudo_label import PseudoLabelChecks
 
-    road_x = road_y = mask = None
+    road_x = road_y = mask = factors = None
     road_scene = args.road_scene or args.scene
     if road_scene is not None:
         from ..scene import load_scene
@@ -40,6 +51,7 @@ def checks_from_args(args, image_size=None):
         road_x = scene.road.extent_x
         _, _, y0, y1 = scene.region_bounds()
         road_y = (y0, y1)
+        factors = None if args.no_scene_sizes else scene_size_factors(scene)
     if args.road_mask is not None:
         import cv2
 
@@ -49,7 +61,18 @@ def checks_from_args(args, image_size=None):
         mask = read_road_mask(args.road_mask, (probe.shape[1], probe.shape[0]) if probe is not None else (0, 0))
     return PseudoLabelChecks(score_threshold=args.score_threshold, size_tolerance=args.size_tolerance,
                              max_reprojection=args.max_reprojection, road_mask=mask, road_x=road_x, road_y=road_y,
-                             max_overlap=args.max_overlap)
+                             max_overlap=args.max_overlap, size_factors=factors,
+                             ignore_threshold=None if args.no_ignore_regions
+                             else min(args.ignore_threshold, args.score_threshold))
+
+
+def scene_size_factors(scene) -> tuple:
+    """``((x_centre, low, high), ...)``: per carriageway of ``scene``, its centre line (m) and the range of factors its
+    vehicles' sizes are drawn at (``size_scale`` times ``[1 - j, 1 + j]``, j the traffic's ``size_jitter``)."""
+    j = float(scene.traffic.size_jitter)
+    road = scene.road
+    return tuple((0.5 * sum(road.span(c)), float(c.size_scale) * (1 - j), float(c.size_scale) * (1 + j))
+                 for c in road.carriageways)
 
 
 def run(args) -> int:
@@ -58,5 +81,6 @@ def run(args) -> int:
     report = pseudo_label(args.checkpoint, args.input, args.out, checks_from_args(args), **camera_kwargs(args),
                           progress=not args.quiet)
     removed = ", ".join(f"{k} {v}" for k, v in report["removed"].items())
-    print(f"pseudo-labels: {report['kept']} kept on {report['frames']} frames (removed by check: {removed}) -> {args.out}")
+    print(f"pseudo-labels: {report['kept']} kept on {report['frames']} frames (removed by check: {removed}; "
+          f"{report['ignore_regions']} ignore regions) -> {args.out}")
     return 0

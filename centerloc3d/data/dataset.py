@@ -67,6 +67,7 @@ class _Entry:
     image_size: tuple[int, int]
     objects: tuple
     image_id: str
+    ignore: np.ndarray | None = None  # (M, 4) the annotation's ignore regions (original px), or None
 
 
 def _index_source(k: int, src: Source, report) -> list[_Entry]:
@@ -101,7 +102,8 @@ def _index_source(k: int, src: Source, report) -> list[_Entry]:
         if not cp.exists():
             report(f"{path}: calibration {cp.name} not found in {cp.parent}")
             continue
-        entries.append(_Entry(k, ip, cp, tuple(ann.size[:2]), tuple(ann.objects), iid))
+        entries.append(_Entry(k, ip, cp, tuple(ann.size[:2]), tuple(ann.objects), iid,
+                              ann.ignore if len(ann.ignore) else None))
     return entries
 
 
@@ -192,7 +194,7 @@ class SVLD3DDataset(Dataset):
         if e.image_size is not None and tuple(e.image_size) != size:
             raise DataFormatError(e.image, "size", f"annotation says {e.image_size}, the image is {size}")
         cam = self.camera(e, size)
-        return sample_from_labels(image, cam.P, list(e.objects), e.image_id, self.centroid)
+        return sample_from_labels(image, cam.P, list(e.objects), e.image_id, self.centroid, ignore2d=e.ignore)
 
     def prepare(self, sample: Sample, index: int) -> Sample:
         """Augment (when configured) and bring to the input size (the crop, or with ``augment.zoom`` a random window

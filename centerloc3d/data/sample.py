@@ -35,6 +35,9 @@ class Sample:
         image_id: identifier (file stem).
         visibility: ``(N,)`` the fraction of each object's pixels not hidden (the generator's ``visibility``
             tag, in [0, 1]), or None where a label lacks it (real labels, pseudo-labels).
+        ignore2d: ``(M, 4)`` rectangles ``(x0, y0, x1, y1)`` in the ORIGINAL image's pixels where vehicles may stand
+            unlabelled (the annotation's ignore regions), or None; mapped through ``A`` when the targets are made,
+            so every transform carries them without touching them.
     """
 
     image: np.ndarray
@@ -49,6 +52,7 @@ class Sample:
     center3d: np.ndarray | None
     image_id: str = ""
     visibility: np.ndarray | None = None
+    ignore2d: np.ndarray | None = None
 
     @property
     def size(self) -> tuple[int, int]:
@@ -72,7 +76,7 @@ class Sample:
 
 
 def sample_from_labels(image: np.ndarray, P: np.ndarray, objects: list[ObjectLabel], image_id: str = "",
-                       centroid: str = "projected_center") -> Sample:
+                       centroid: str = "projected_center", ignore2d: np.ndarray | None = None) -> Sample:
     """Build a :class:`Sample` from official labels.
 
     Args:
@@ -83,6 +87,7 @@ def sample_from_labels(image: np.ndarray, P: np.ndarray, objects: list[ObjectLab
             the label's); ``'label'``: the file's ``veh_loc_2d``, the same
             point as written (exact up to the file's rounding for simgen
             labels; whole pixels, within about 1.2 px, for real labels).
+        ignore2d: ``(M, 4)`` ignore regions (px of ``image``), or None.
     """
     from ..geometry import projected_center
 
@@ -101,7 +106,8 @@ def sample_from_labels(image: np.ndarray, P: np.ndarray, objects: list[ObjectLab
         centroid2d = projected_center(P, vertex3d)
     return Sample(image=image, P=np.asarray(P, dtype=np.float64), A=np.eye(3), cls=cls, vertex2d=vertex2d,
                   centroid2d=centroid2d, dims=dims, perspective=persp, vertex3d=vertex3d, center3d=center3d,
-                  image_id=image_id, visibility=_visibility(objects, image_id))
+                  image_id=image_id, visibility=_visibility(objects, image_id),
+                  ignore2d=None if ignore2d is None else np.asarray(ignore2d, dtype=np.float64).reshape(-1, 4))
 
 
 def _visibility(objects: list[ObjectLabel], image_id: str) -> np.ndarray | None:

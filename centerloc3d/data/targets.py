@@ -13,7 +13,10 @@ Per image, for up to ``max_objects`` vehicles:
   ``base`` head's target): the crossing of the projected bottom face's diagonals, exact under perspective
   (a projective map keeps the crossing of a rectangle's diagonals, its centre);
 - ``visibility (K,)``: the fraction of the object's pixels not hidden (the label's ``visibility``; 1 where the
-  labels carry none), for the loss's ``occlusion_weight``.
+  labels carry none), for the loss's ``occlusion_weight``;
+- ``ignore (h, w)``: 1 in the cells that the sample's ignore regions (``Sample.ignore2d``, mapped to the input
+  by ``A``) touch, else 0: the heatmap loss counts no negative there, in any class (a pseudo-labelled frame's
+  doubtful detections: vehicles perhaps, to be neither learned nor unlearned).
 
 Gaussian radius. CenterNet's ``gaussian_radius`` is meant to give the
 largest centre displacement ``r`` for which a box of the object's size still
@@ -38,6 +41,7 @@ import numpy as np
 from ..constants import OUTPUT_STRIDE
 from ..geometry import bottom_center_2d
 from .sample import Sample
+from .transforms import apply_homography
 
 STRIDE = OUTPUT_STRIDE  # the name this module has always exported
 
@@ -69,6 +73,26 @@ def draw_gaussian(heatmap: np.ndarray, center: tuple[int, int], radius: int) -> 
     np.maximum(region, patch, out=region)
 
 
+def ignore_cells(sample: Sample, cells_size) -> np.ndarray:
+    """``(h, w)`` float32: 1 in every output cell that an ignore region of ``sample`` touches (see the module doc).
+
+    Each region's corners (original px) go through ``sample.A`` to the input's pixels and the cells of their
+    enclosing rectangle, clipped to the map, are marked (the whole quadrilateral when ``A`` is projective).
+    """
+    w, h = cells_size
+    out = np.zeros((h, w), dtype=np.float32)
+    if sample.ignore2d is None or not len(sample.ignore2d):
+        return out
+    r = np.asarray(sample.ignore2d, dtype=np.float64).reshape(-1, 4)
+    corners = np.stack([r[:, [0, 1]], r[:, [2, 1]], r[:, [2, 3]], r[:, [0, 3]]], axis=1)    # (M, 4, 2)
+    mapped = apply_homography(sample.A, corners) / STRIDE                                   # (M, 4, 2) cells
+    lo = np.clip(np.floor(mapped.min(1)), 0, [w, h]).astype(np.int64)
+    hi = np.clip(np.ceil(mapped.max(1)), 0, [w, h]).astype(np.int64)                       # exclusive
+    for (x0, y0), (x1, y1) in zip(lo, hi):
+        out[y0:y1, x0:x1] = 1.0
+    return out
+
+
 def encode_targets(sample: Sample, num_classes: int = 3, max_objects: int = 128, min_overlap: float = 0.7) -> dict:
     """Targets of a sample already at the network's input size (see the module doc).
 
@@ -91,6 +115,7 @@ def encode_targets(sample: Sample, num_classes: int = 3, max_objects: int = 128,
         "perspective": np.ones(max_objects, dtype=np.float32),
         "base": np.zeros((max_objects, 2), dtype=np.float32),
         "visibility": np.ones(max_objects, dtype=np.float32),
+        "ignore": ignore_cells(sample, (w, h)),
     }
     c = sample.centroid2d / STRIDE
     cells = np.floor(c).astype(np.int64)

@@ -7,7 +7,10 @@ per frame, only the detections that pass :class:`PseudoLabelChecks`:
 - ``score``: the peak's score is at least ``score_threshold``;
 - ``size``: each of ``(l, w, h)`` lies within its type's prior range
   (:data:`vehicle_meshes.types.SIZE_PRIORS`, measured on real labels), widened
-  by ``size_tolerance``;
+  by ``size_tolerance`` and, with ``size_factors``, times the factors the scene
+  draws its vehicles at on the detection's carriageway (its ``size_scale`` and
+  the traffic's ``size_jitter``: a model trained on that scene decodes the
+  sizes vehicles there appear at, e.g. 0.8x on scene A_real's far side);
 - ``camera``: the box is consistent with the camera: the network's eight
   regressed vertices lie on average within ``max_reprojection`` (a fraction of
   the 2D box's diagonal) of the projection of its 3D box;
@@ -20,6 +23,16 @@ The output is an SVLD-3D root (JPEGImages, Annotations, Calib, pictures) that
 the trainer reads like any other source (split ``all``: the frames with at
 least one pseudo-label), mixed with synthetic frames by weight;
 ``pseudo_labels.json`` counts what each check removed.
+
+A detection the checks remove is not thereby no vehicle: trained on as
+background it teaches the model to unsee what it half saw (on scene A's real
+frames the round-0 model found the far side's cars at 0.37-0.39, the size check
+removed them, and after the round they scored 0.12-0.17). With
+``ignore_threshold`` below ``score_threshold``, every removed detection scoring
+at least ``ignore_threshold`` (save the ``overlap`` ones, duplicates of a kept
+label) becomes an ignore region of its frame: its vertices' enclosing
+rectangle, written as ``<ignore_region>`` (:attr:`~centerloc3d.io.svld3d.Annotation.ignore`),
+where the heatmap loss counts no negative.
 """
 from __future__ import annotations
 
@@ -32,6 +45,7 @@ import numpy as np
 from ..geometry import box_vertices, perspective_from_center, project_points
 
 CHECKS = ("score", "size", "camera", "road", "overlap")
+IGNORED_CHECKS = ("score", "size", "camera", "road")  # removed by these (and scoring >= ignore_threshold): ignored
 
 
 @dataclass
@@ -47,6 +61,14 @@ class PseudoLabelChecks:
         road_x: ``(x_min, x_max)`` (m) across the road, or None.
         road_y: ``(y_min, y_max)`` (m) along the road, or None.
         max_overlap: largest ground-footprint IoU with a kept, higher-scored detection.
+        size_factors: ``((x_centre, low, high), ...)``: per carriageway (its centre line, m across the road), the
+            range of factors the scene draws its vehicles' sizes at; a detection takes its nearest carriageway's
+            and the prior range becomes ``[low_prior low (1 - t), high_prior high (1 + t)]``; None: ``(1, 1)``.
+        ignore_threshold: least score of a removed detection that becomes an ignore region of its frame
+            (:attr:`ignored`); None: none (removed detections are background, as before).
+
+    Attributes:
+        ignored: ``{frame name: [(x0, y0, x1, y1), ...]}`` (px), the ignore regions found so far.
     """
 
     score_threshold: float = 0.5
@@ -56,8 +78,11 @@ class PseudoLabelChecks:
     road_x: tuple[float, float] | None = None
     road_y: tuple[float, float] | None = None
     max_overlap: float = 0.3
+    size_factors: tuple | None = None
+    ignore_threshold: float | None = None
     removed: dict = field(default_factory=lambda: {c: 0 for c in CHECKS})
     kept: int = 0
+    ignored: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if not 0.0 <= self.score_threshold <= 1.0:
@@ -65,6 +90,15 @@ class PseudoLabelChecks:
         for name in ("size_tolerance", "max_reprojection", "max_overlap"):
             if not np.isfinite(getattr(self, name)) or getattr(self, name) < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)}")
+        if self.ignore_threshold is not None and not 0.0 <= self.ignore_threshold <= self.score_threshold:
+            raise ValueError(f"ignore_threshold must lie in [0, score_threshold = {self.score_threshold}], "
+                             f"got {self.ignore_threshold}")
+        if self.size_factors is not None:
+            f = np.asarray(self.size_factors, dtype=np.float64)
+            if f.ndim != 2 or f.shape[1] != 3 or not len(f) or not np.all(np.isfinite(f)) \
+                    or np.any(f[:, 1] <= 0) or np.any(f[:, 1] > f[:, 2]):
+                raise ValueError(f"size_factors must be ((x_centre, low, high), ...) with 0 < low <= high, "
+                                 f"got {self.size_factors!r}")
 
     def failures(self, det, P: np.ndarray) -> list[str | None]:
         """The first check each detection of ``det`` fails (None: kept), in :data:`CHECKS` order.
@@ -82,6 +116,8 @@ class PseudoLabelChecks:
         t = self.size_tolerance
         low = np.array([[p.low * (1 - t) for p in SIZE_PRIORS[name]] for name in det.names])
         high = np.array([[p.high * (1 + t) for p in SIZE_PRIORS[name]] for name in det.names])
+        factors = self.factors_at(det.center3d[:, 0])                                  # (N, 2) low, high
+        low, high = low * factors[:, :1], high * factors[:, 1:]
         size_ok = np.all((det.dims >= low) & (det.dims <= high), axis=1)
         vertices = box_vertices(det.center3d, det.dims, 0.0, perspective_from_center(det.center3d))
         projected = project_points(P, vertices.reshape(-1, 3)).reshape(n, 8, 2)
@@ -101,6 +137,15 @@ class PseudoLabelChecks:
             if failed is None:
                 kept.append(int(i))
         return verdict
+
+    def factors_at(self, x: np.ndarray) -> np.ndarray:
+        """``(N, 2)`` the ``(low, high)`` size factors of the carriageway nearest to each ``x (N,)`` (m); ones without
+        ``size_factors``."""
+        x = np.asarray(x, dtype=np.float64).reshape(-1)
+        if self.size_factors is None:
+            return np.ones((len(x), 2))
+        f = np.asarray(self.size_factors, dtype=np.float64)
+        return f[np.argmin(np.abs(x[:, None] - f[None, :, 0]), axis=1), 1:]
 
     def _on_road(self, ground_xy: np.ndarray, P: np.ndarray) -> np.ndarray:
         ok = np.ones(len(ground_xy), dtype=bool)
@@ -123,11 +168,14 @@ class PseudoLabelChecks:
             raise ValueError(f"{frame.name}: the road mask is {self.road_mask.shape[1]}x{self.road_mask.shape[0]}, "
                              f"the frame {frame.image.shape[1]}x{frame.image.shape[0]}")
         verdict = self.failures(det, cam.P)
-        for v in verdict:
+        for i, v in enumerate(verdict):
             if v is None:
                 self.kept += 1
-            else:
-                self.removed[v] += 1
+                continue
+            self.removed[v] += 1
+            if self.ignore_threshold is not None and v in IGNORED_CHECKS and det.score[i] >= self.ignore_threshold:
+                lo, hi = det.vertex2d[i].min(0), det.vertex2d[i].max(0)
+                self.ignored.setdefault(frame.name, []).append((*lo.tolist(), *hi.tolist()))
         return det.select(np.array([v is None for v in verdict], dtype=bool))
 
 
@@ -144,27 +192,35 @@ def pseudo_label(checkpoint, input_path, out_dir, checks: PseudoLabelChecks, cal
                  progress: bool = True, K: int | None = None) -> dict:
     """Pseudo-labels of the frames of ``input_path`` (an image, a folder or a video) under ``out_dir``.
 
-    The detections are decoded at the checks' score threshold, filtered by
+    The detections are decoded at the checks' score threshold (their ``ignore_threshold`` when set), filtered by
     ``checks`` and written as an SVLD-3D root (see
-    :func:`~centerloc3d.engine.predict.predict`); returns (and writes to
-    ``out_dir/pseudo_labels.json``) the counts: frames, kept labels, per check
-    the detections it removed, and the settings. ``calib``, ``scene``,
+    :func:`~centerloc3d.engine.predict.predict`), each frame's ignore regions added to its annotation; returns
+    (and writes to ``out_dir/pseudo_labels.json``) the counts: frames, kept labels, per check
+    the detections it removed, ignore regions, and the settings. ``calib``, ``scene``,
     ``ground``: the frames' camera, as for :func:`~centerloc3d.engine.predict.predict`.
     """
     from ..io.files import write_bytes_atomic
     from .predict import predict
 
-    from ..io.svld3d import read_annotation
+    from dataclasses import replace
+
+    from ..io.svld3d import read_annotation, write_annotation
 
     out = Path(out_dir)
+    threshold = checks.score_threshold if checks.ignore_threshold is None else checks.ignore_threshold
     result = predict(checkpoint, input_path, out, calib=calib, scene=scene, ground=ground, progress=progress, K=K,
-                     score_threshold=checks.score_threshold, video_out=False, select=checks)
+                     score_threshold=threshold, video_out=False, select=checks)
+    for name, rects in checks.ignored.items():
+        path = out / "Annotations" / f"{name}.xml"
+        write_annotation(replace(read_annotation(path), ignore=np.array(rects, dtype=np.float64)), path)
     # the training list: frames with at least one pseudo-label (a frame without any teaches only "no vehicle here")
     labelled = sorted(f.stem for f in (out / "Annotations").glob("*.xml") if read_annotation(f).objects)
     write_bytes_atomic(out / "ImageSets" / "Main" / "all.txt", "".join(f"{n}\n" for n in labelled).encode())
     report = {"frames": result.frames, "labelled_frames": len(labelled), "kept": checks.kept, "removed": dict(checks.removed),
+              "ignore_regions": sum(len(r) for r in checks.ignored.values()),
               "settings": {"score_threshold": checks.score_threshold, "size_tolerance": checks.size_tolerance,
                            "max_reprojection": checks.max_reprojection, "max_overlap": checks.max_overlap,
+                           "ignore_threshold": checks.ignore_threshold, "size_factors": checks.size_factors,
                            "road_mask": checks.road_mask is not None, "road_x": checks.road_x, "road_y": checks.road_y},
               "checkpoint": str(checkpoint)}
     write_bytes_atomic(Path(out_dir) / "pseudo_labels.json", (json.dumps(report, indent=2) + "\n").encode())

@@ -60,13 +60,19 @@ class ObjectLabel:
 
 @dataclass
 class Annotation:
-    """One image's annotation. ``filename`` and ``calibfile`` are the recorded strings."""
+    """One image's annotation. ``filename`` and ``calibfile`` are the recorded strings.
+
+    ``ignore``: ``(M, 4)`` rectangles ``(x0, y0, x1, y1)`` (px) where the image may hold vehicles that are not
+    labelled (``<ignore_region>`` tags after the objects, our extension: a pseudo-labelled frame's doubtful
+    detections); training counts no "no vehicle here" inside them. Official files have none (``(0, 4)``).
+    """
 
     filename: str
     calibfile: str
     size: tuple[int, int, int]
     objects: list[ObjectLabel]
     path: Path | None = None
+    ignore: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
     @property
     def image_id(self) -> str:
@@ -111,6 +117,7 @@ def _points_text(points: np.ndarray) -> str:
 
 
 # --------------------------------------------------------------------------- annotation XML
+IGNORE_TAG = "ignore_region"  # x0 y0 x1 y1 (px): see Annotation.ignore
 _OBJECT_TAGS = ("type", "bbox2d", "vertex2d", "veh_size", "perspective", "base_point", "vertex3d", "veh_loc_2d", "veh_angle")
 
 
@@ -160,7 +167,14 @@ def read_annotation(path) -> Annotation:
             angle=None if angle_text is None else float(_numbers(path, where + "veh_angle", angle_text, 1)[0]),
             extra={c.tag: (c.text or "").strip() for c in node if c.tag not in _OBJECT_TAGS},
         ))
-    return Annotation(filename=filename, calibfile=calibfile, size=size, objects=objects, path=path)
+    ignore = []
+    for i, node in enumerate(root.findall(IGNORE_TAG)):
+        rect = _numbers(path, f"{IGNORE_TAG}[{i}]", node.text, 4)
+        if not (rect[0] < rect[2] and rect[1] < rect[3]):
+            raise DataFormatError(path, f"{IGNORE_TAG}[{i}]", f"needs x0 < x1 and y0 < y1, got {rect.tolist()}")
+        ignore.append(rect)
+    return Annotation(filename=filename, calibfile=calibfile, size=size, objects=objects, path=path,
+                      ignore=np.array(ignore, dtype=np.float64).reshape(-1, 4))
 
 
 def whole_pixel(x) -> np.ndarray:
@@ -203,6 +217,8 @@ def annotation_to_xml(annotation: Annotation, whole_pixels: bool = False) -> str
         for tag, value in obj.extra.items():
             lines.append(f"\t\t<{tag}>{_escape(str(value))}</{tag}>")
         lines.append("\t</object>")
+    for rect in np.asarray(annotation.ignore, dtype=np.float64).reshape(-1, 4):
+        lines.append(f"\t<{IGNORE_TAG}>" + " ".join(_fmt(v) for v in rect) + f"</{IGNORE_TAG}>")
     lines.append("</annotation>")
     return "\n".join(lines) + "\n"
 
@@ -215,6 +231,10 @@ def write_annotation(annotation: Annotation, path, whole_pixels: bool = False) -
                 raise ValueError(f"{path}: object[{i}].{name} has non-finite values; refusing to write")
         if obj.type not in TYPES:
             raise ValueError(f"{path}: object[{i}].type {obj.type!r} is not one of {TYPES}")
+    ignore = np.asarray(annotation.ignore, dtype=np.float64).reshape(-1, 4)
+    if not np.all(np.isfinite(ignore)) or np.any(ignore[:, :2] >= ignore[:, 2:]):
+        raise ValueError(f"{path}: ignore regions must be finite (x0, y0, x1, y1) with x0 < x1, y0 < y1, "
+                         f"got {ignore.tolist()}")
     write_text_atomic(path, annotation_to_xml(annotation, whole_pixels=whole_pixels))
 
 

@@ -138,8 +138,10 @@ class CenterLoc3DLoss(nn.Module):
         k = ind.shape[1]
         norm = self.l1_normalization
         peaks = self.peak_weights(heat, targets) if self.occlusion_weight > 0 else None
+        ignore = targets.get("ignore")  # ignore regions (pseudo-labelled frames); all-zero maps change nothing
+        ignore = ignore if ignore is not None and bool(ignore.any()) else None
         losses = {"heatmap": focal_loss(heat, targets["heatmap"], self.focal_alpha, self.focal_beta,
-                                        class_weights=self.class_weights, peak_weights=peaks)}
+                                        class_weights=self.class_weights, peak_weights=peaks, ignore=ignore)}
 
         offset = gather_feature(outputs["offset"], ind)
         vertex = gather_feature(outputs["vertex"], ind)

@@ -5,7 +5,8 @@ import torch
 
 
 def focal_loss(pred: torch.Tensor, gt: torch.Tensor, alpha: float = 2.0, beta: float = 4.0,
-               eps: float = 1e-6, class_weights=None, peak_weights: torch.Tensor | None = None) -> torch.Tensor:
+               eps: float = 1e-6, class_weights=None, peak_weights: torch.Tensor | None = None,
+               ignore: torch.Tensor | None = None) -> torch.Tensor:
     """Penalty-reduced pixel-wise focal loss (CornerNet eq. 1, CenterNet, paper section 3.3).
 
     With ``p`` the predicted probability and ``y`` the Gaussian-splatted target::
@@ -27,6 +28,8 @@ def focal_loss(pred: torch.Tensor, gt: torch.Tensor, alpha: float = 2.0, beta: f
         eps: clamp for the probabilities.
         class_weights: ``(C,)`` weights of the positive term per class, or None (all 1).
         peak_weights: ``(B, C, h, w)`` weights of the positive term per cell (read at the peaks only), or None (all 1).
+        ignore: ``(B, h, w)``, 1 where no negative is counted in any class (ignore regions), 0 elsewhere, or None;
+            the positives (and their count) are unchanged.
 
     Returns:
         Scalar tensor.
@@ -50,6 +53,11 @@ def focal_loss(pred: torch.Tensor, gt: torch.Tensor, alpha: float = 2.0, beta: f
             raise ValueError(f"focal_loss: peak_weights must have the heatmap's shape {tuple(p.shape)}, "
                              f"got {tuple(peak_weights.shape)}")
         pos_loss = pos_loss * peak_weights.to(p.dtype)
+    if ignore is not None:
+        if ignore.shape != (p.shape[0], *p.shape[2:]):
+            raise ValueError(f"focal_loss: ignore must have shape (B, h, w) = {(p.shape[0], *p.shape[2:])}, "
+                             f"got {tuple(ignore.shape)}")
+        neg = neg * (1.0 - ignore.to(p.dtype))[:, None]
     neg_loss = torch.log(1.0 - p) * torch.pow(p, alpha) * torch.pow(1.0 - gt, beta) * neg
     num_pos = pos.sum().clamp_min(1.0)
     return -(pos_loss.sum() + neg_loss.sum()) / num_pos

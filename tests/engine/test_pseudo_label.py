@@ -99,3 +99,90 @@ def test_the_command_writes_a_training_root_of_checked_labels(one_step_checkpoin
     assert report["labelled_frames"] == len(labelled) > 0, report
     ds = SVLD3DDataset([Source(root=str(out), split="all")], input_size=(128, 96), resize="resize")
     assert len(ds) == len(labelled)  # the trainer reads it like any other source: the frames with a label
+
+
+# --------------------------------------------------------------------------- the scene's size factors
+def test_the_scene_size_factors_are_each_carriageways_size_scale_times_its_jitter():
+    from pathlib import Path
+
+    from centerloc3d.cli.pseudo_label import scene_size_factors
+    from centerloc3d.scene import load_scene
+
+    # scenes/A_real.yaml: toward 3 x 3.48 m from 3.24 m at 0.9, away 3 x 2.83 m from 16.57 m at 0.8; jitter 0.15
+    got = scene_size_factors(load_scene(Path(__file__).parents[2] / "scenes" / "A_real.yaml"))
+    np.testing.assert_allclose(got, [(3.24 + 1.5 * 3.48, 0.9 * 0.85, 0.9 * 1.15),
+                                     (16.57 + 1.5 * 2.83, 0.8 * 0.85, 0.8 * 1.15)], rtol=1e-12)
+
+
+def test_a_car_drawn_small_on_the_far_side_passes_there_and_not_on_the_near_side():
+    factors = ((8.46, 0.765, 1.035), (20.815, 0.68, 0.92))
+    small, long_ = (3.0, 1.0, 0.80), (6.0, 1.8, 1.45)  # w 1.0 < 1.55 x 0.9 x 0.765 = 1.067 but > 1.55 x 0.9 x 0.68 = 0.949
+    det = _detections([(0, 0.9, (8.0, 40.0, 0.4), small, 0.0), (0, 0.9, (20.0, 60.0, 0.4), small, 0.0),
+                       (0, 0.9, (8.0, 80.0, 0.725), long_, 0.0), (0, 0.9, (20.0, 100.0, 0.725), long_, 0.0)])
+    # without factors the prior's range: the small car fails on both sides, the 6 m one (< 5.6 x 1.1) passes on both
+    assert PseudoLabelChecks().failures(det, CAM.P) == ["size", "size", None, None]
+    # with them: l 6.0 > 5.6 x 1.1 x 0.92 = 5.67 on the far side only
+    checks = PseudoLabelChecks(size_factors=factors)
+    assert checks.failures(det, CAM.P) == ["size", None, None, "size"]
+    np.testing.assert_allclose(checks.factors_at(np.array([0.0, 14.0, 15.0, 30.0])),
+                               [(0.765, 1.035), (0.765, 1.035), (0.68, 0.92), (0.68, 0.92)])
+    for bad in (((8.0, 1.1, 1.0),), ((8.0, 0.0, 1.0),), ((8.0, 0.9),), ()):
+        with pytest.raises(ValueError, match="size_factors"):
+            PseudoLabelChecks(size_factors=bad)
+
+
+# --------------------------------------------------------------------------- ignore regions
+def test_removed_detections_above_the_ignore_threshold_become_ignore_regions():
+    det = _detections([
+        (0, 0.90, (5.0, 40.0, 0.725), CAR, 0.0),          # kept
+        (0, 0.80, (5.3, 40.5, 0.725), CAR, 0.0),          # overlap: a duplicate of the kept one, not ignored
+        (0, 0.85, (9.0, 30.0, 0.725), (9.0, 1.8, 1.45), 0.0),  # size: ignored
+        (1, 0.70, (9.0, 60.0, 1.2), (8.0, 2.3, 2.4), 25.0),     # camera: ignored
+        (0, 0.75, (40.0, 50.0, 0.725), CAR, 0.0),         # road: ignored
+        (0, 0.20, (2.0, 55.0, 0.725), CAR, 0.0),          # below the score threshold, above the ignore one: ignored
+        (0, 0.05, (12.0, 70.0, 0.725), CAR, 0.0),         # below both: nothing
+    ])
+    frame = type("F", (), {"image": np.zeros((540, 960, 3), np.uint8), "name": "f"})
+    checks = PseudoLabelChecks(score_threshold=0.5, road_x=(0.0, 20.0), road_y=(20.0, 120.0), ignore_threshold=0.1)
+    kept = checks(det, CAM, frame)
+    assert len(kept) == 1 and checks.removed == dict(zip(CHECKS, [2, 1, 1, 1, 1]))
+    expected = [(*det.vertex2d[i].min(0), *det.vertex2d[i].max(0)) for i in (2, 3, 4, 5)]
+    np.testing.assert_allclose(checks.ignored["f"], expected)
+    plain = PseudoLabelChecks(score_threshold=0.5, road_x=(0.0, 20.0), road_y=(20.0, 120.0))
+    plain(det, CAM, frame)
+    assert plain.ignored == {}  # no ignore_threshold: removed detections are background
+    with pytest.raises(ValueError, match="ignore_threshold"):
+        PseudoLabelChecks(score_threshold=0.3, ignore_threshold=0.4)
+
+
+def test_the_command_writes_each_frames_ignore_regions_into_its_annotation(one_step_checkpoint, tmp_path):
+    """Every detection under the score threshold (and over the ignore threshold) of a one-step network: one ignore
+    region, its vertices' enclosing rectangle, in its frame's XML, the frames without labels included."""
+    from centerloc3d.cli import main
+    from centerloc3d.io.svld3d import read_annotation
+
+    scene, root, ckpt = one_step_checkpoint("pseudo")
+    plain, out = tmp_path / "plain", tmp_path / "pseudo"
+    assert main(["predict", "--checkpoint", str(ckpt), "--scene", str(scene), str(root / "JPEGImages"), "--out",
+                 str(plain), "--score-threshold", "0.0", "--quiet"]) == 0
+    scores = sorted(float(o.extra["score"]) for f in (plain / "Annotations").glob("*.xml") for o in read_annotation(f).objects)
+    cut = scores[len(scores) // 2]  # half the detections under the score threshold
+    assert main(["pseudo-label", "--checkpoint", str(ckpt), "--scene", str(scene), str(root / "JPEGImages"),
+                 "--out", str(out), "--score-threshold", str(cut), "--ignore-threshold", "0.0", "--max-reprojection",
+                 "1e6", "--size-tolerance", "1e6", "--quiet"]) == 0
+    report = json.loads((out / "pseudo_labels.json").read_text())
+    assert report["removed"]["overlap"] == 0, report  # (else a duplicate, not ignored, would be among the removed)
+    total = 0
+    for xml in sorted((plain / "Annotations").glob("*.xml")):
+        ann = read_annotation(out / "Annotations" / xml.name)
+        kept = {(o.type, o.extra["score"]) for o in ann.objects}
+        removed = [o for o in read_annotation(xml).objects if (o.type, o.extra["score"]) not in kept]  # score or road
+        want = [(*o.vertex2d.min(0), *o.vertex2d.max(0)) for o in removed]
+        np.testing.assert_allclose(ann.ignore, np.array(want).reshape(-1, 4), atol=1e-6)
+        total += len(want)
+    assert report["ignore_regions"] == report["removed"]["score"] + report["removed"]["road"] == total
+    assert report["removed"]["score"] > 0 and report["kept"] > 0
+    assert report["settings"]["ignore_threshold"] == 0.0
+    assert main(["pseudo-label", "--checkpoint", str(ckpt), "--scene", str(scene), str(root / "JPEGImages"),
+                 "--out", str(tmp_path / "none"), "--score-threshold", str(cut), "--no-ignore-regions", "--quiet"]) == 0
+    assert all(len(read_annotation(f).ignore) == 0 for f in (tmp_path / "none" / "Annotations").glob("*.xml"))

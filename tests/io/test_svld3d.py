@@ -225,6 +225,41 @@ def test_extra_tags_do_not_break_reader(svld3d_dir, tmp_path):
     assert obj.type == "Car" and obj.angle == 180.0
 
 
+# --------------------------------------------------------------------------- ignore regions (our extension)
+def test_the_official_file_has_no_ignore_region(svld3d_dir):
+    assert read_annotation(svld3d_dir / ANNOTATION).ignore.shape == (0, 4)
+
+
+def test_ignore_regions_round_trip_after_the_objects_and_an_official_reader_skips_them(svld3d_dir, tmp_path):
+    from dataclasses import replace
+
+    ann = read_annotation(svld3d_dir / ANNOTATION)
+    rects = np.array([[10.5, 20.0, 60.25, 45.0], [1000.0, 300.0, 1100.0, 380.0]])
+    write_annotation(replace(ann, ignore=rects), tmp_path / "i.xml")
+    back = read_annotation(tmp_path / "i.xml")
+    np.testing.assert_array_equal(back.ignore, rects)
+    assert len(back.objects) == 1
+    assert_labels_equal(ann.objects[0], back.objects[0])
+    root = ET.parse(tmp_path / "i.xml").getroot()  # a plain parser: the objects as before, the regions after them
+    assert [c.tag for c in root][-3:] == ["object", "ignore_region", "ignore_region"]
+    assert root.findtext("ignore_region") == "10.5 20 60.25 45"
+    assert len(root.findall("object")) == 1
+
+
+@pytest.mark.parametrize("text", ["10 20 5 45", "10 20 60", "10 nan 60 45"])
+def test_a_bad_ignore_region_names_the_file_and_the_field(svld3d_dir, tmp_path, text):
+    path = _mutated(svld3d_dir, tmp_path, "</annotation>", f"<ignore_region>{text}</ignore_region></annotation>")
+    _assert_format_error(path, "ignore_region[0]")
+
+
+def test_write_annotation_refuses_an_empty_ignore_region(tmp_path):
+    from dataclasses import replace
+
+    with pytest.raises(ValueError, match="ignore regions"):
+        write_annotation(replace(synthetic_annotation(), ignore=np.array([[5.0, 5.0, 5.0, 9.0]])), tmp_path / "bad.xml")
+    assert not (tmp_path / "bad.xml").exists()
+
+
 # --------------------------------------------------------------------------- calibration
 def test_read_reference_calibration(svld3d_dir):
     cam = read_calibration(svld3d_dir / CALIB, (1920, 1080))
