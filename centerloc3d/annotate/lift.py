@@ -146,7 +146,8 @@ def lift_frame(camera, vehicles, types, fit_scale: bool = False, dims=None) -> l
 
 def write_lifted_root(boxes_file, images, camera, out_dir, frames=None, fit_scale: bool = False) -> dict:
     """An SVLD-3D root (``JPEGImages``, ``Annotations``, ``Calib``, ``ImageSets/Main/all.txt``) of the frames of
-    ``boxes_file`` with their rectangles lifted to 3D (:func:`lift_frame`); returns ``{frame: n_labels}``.
+    ``boxes_file`` with their rectangles lifted to 3D (:func:`lift_frame`) and its ``ignore`` rectangles as the
+    frames' ignore regions (``Annotation.ignore``: training counts no negative there); returns ``{frame: n_labels}``.
 
     Args:
         boxes_file: YAML of hand-drawn rectangles (:func:`centerloc3d.metrics.hand_boxes.read_hand_boxes`).
@@ -183,7 +184,8 @@ def write_lifted_root(boxes_file, images, camera, out_dir, frames=None, fit_scal
         write_bytes_atomic(out / "JPEGImages" / f"{frame}.jpg", source.read_bytes() if jpeg is None else jpeg.tobytes())
         labels = lift_frame(camera, boxes[frame]["vehicles"], boxes[frame]["types"], fit_scale)
         ann = Annotation(filename=f"JPEGImages/{frame}.jpg", calibfile="Calib/camera.xml",
-                         size=(image.shape[1], image.shape[0], 3), objects=labels)
+                         size=(image.shape[1], image.shape[0], 3), objects=labels,
+                         ignore=np.asarray(boxes[frame]["ignore"], dtype=np.float64).reshape(-1, 4))
         write_bytes_atomic(out / "Annotations" / f"{frame}.xml", annotation_to_xml(ann).encode())
         counts[frame] = len(labels)
     write_bytes_atomic(out / "ImageSets" / "Main" / "all.txt", "".join(f"{f}\n" for f in frames).encode())

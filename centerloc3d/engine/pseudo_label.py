@@ -37,7 +37,7 @@ where the heatmap loss counts no negative.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -200,11 +200,8 @@ def pseudo_label(checkpoint, input_path, out_dir, checks: PseudoLabelChecks, cal
     ``ground``: the frames' camera, as for :func:`~centerloc3d.engine.predict.predict`.
     """
     from ..io.files import write_bytes_atomic
-    from .predict import predict
-
-    from dataclasses import replace
-
     from ..io.svld3d import read_annotation, write_annotation
+    from .predict import predict
 
     out = Path(out_dir)
     threshold = checks.score_threshold if checks.ignore_threshold is None else checks.ignore_threshold

@@ -114,9 +114,11 @@ def test_the_lifted_root_is_a_valid_svld3d_root_and_the_cli_writes_it(tmp_path, 
     images.mkdir()
     cv2.imwrite(str(images / "f1.png"), np.full((1080, 1920, 3), 128, np.uint8))
     boxes = tmp_path / "boxes.yaml"
-    boxes.write_text(yaml.safe_dump({"f1": {"vehicles": [[*map(float, r), "Car"] for r in rects]}}))
+    ignore = [[100.0, 50.0, 180.5, 90.0]]
+    boxes.write_text(yaml.safe_dump({"f1": {"vehicles": [[*map(float, r), "Car"] for r in rects], "ignore": ignore}}))
     counts = write_lifted_root(boxes, images, camera, tmp_path / "root")
     assert counts == {"f1": 2}
+    np.testing.assert_array_equal(read_annotation(tmp_path / "root" / "Annotations" / "f1.xml").ignore, ignore)
     report = check_dataset(tmp_path / "root", tolerance_px=1e-6)
     assert report.ok, report.errors
     assert (tmp_path / "root" / "ImageSets" / "Main" / "all.txt").read_text() == "f1\n"
