@@ -108,3 +108,7 @@ def test_an_annotations_regions_reach_the_loss_through_the_dataset(tiny_dataset,
     got = CenterLoc3DLoss()(out, t)[1]["heatmap"]
     assert got.item() == pytest.approx(focal_loss(out["heatmap"], t["heatmap"], ignore=t["ignore"]).item(), rel=1e-6)
     assert got < focal_loss(out["heatmap"], t["heatmap"]).item()
+    # a frame without regions: every term of the loss bit for bit the loss of targets without the key (as before it)
+    with_key = CenterLoc3DLoss()(out, other)[1]
+    without = CenterLoc3DLoss()(out, {k: v for k, v in other.items() if k != "ignore"})[1]
+    assert all(torch.equal(with_key[k], without[k]) for k in without)
