@@ -25,10 +25,10 @@ def add_parser(sub) -> None:
     p.add_argument("--max-reprojection", type=float, default=0.15,
                    help="regressed vs projected vertices, mean distance / 2D box diagonal (default 0.15)")
     p.add_argument("--max-overlap", type=float, default=0.3, help="largest footprint IoU with a kept detection (default 0.3)")
-    p.add_argument("--ignore-threshold", type=float, default=IGNORE_THRESHOLD,
-                   help="a detection the checks remove that scores at least this becomes an ignore region of its frame "
-                        "(no 'no vehicle here' is trained there; default %(default)s, or the --score-threshold when "
-                        "lower)")
+    p.add_argument("--ignore-threshold", type=float, default=None,
+                   help="a detection the checks remove that scores at least this (at most --score-threshold) becomes an "
+                        f"ignore region of its frame (no 'no vehicle here' is trained there; default {IGNORE_THRESHOLD}, "
+                        "or the --score-threshold when lower)")
     p.add_argument("--no-ignore-regions", action="store_true",
                    help="write no ignore regions: removed detections are background in training")
     p.add_argument("--no-scene-sizes", action="store_true",
@@ -42,7 +42,8 @@ def checks_from_args(args, image_size=None):
     """The :class:`~centerloc3d.engine.pseudo_label.PseudoLabelChecks` of the command line."""
     from ..engine.pseudo_label import PseudoLabelChecks
 
-    road_x = road_y = mask = factors = None
+    road_x = road_y = mask = road = None
+    jitter = 0.0
     road_scene = args.road_scene or args.scene
     if road_scene is not None:
         from ..scene import load_scene
@@ -51,7 +52,8 @@ def checks_from_args(args, image_size=None):
         road_x = scene.road.extent_x
         _, _, y0, y1 = scene.region_bounds()
         road_y = (y0, y1)
-        factors = None if args.no_scene_sizes else scene_size_factors(scene)
+        if not args.no_scene_sizes:
+            road, jitter = scene.road, float(scene.traffic.size_jitter)
     if args.road_mask is not None:
         import cv2
 
@@ -61,18 +63,16 @@ def checks_from_args(args, image_size=None):
         mask = read_road_mask(args.road_mask, (probe.shape[1], probe.shape[0]) if probe is not None else (0, 0))
     return PseudoLabelChecks(score_threshold=args.score_threshold, size_tolerance=args.size_tolerance,
                              max_reprojection=args.max_reprojection, road_mask=mask, road_x=road_x, road_y=road_y,
-                             max_overlap=args.max_overlap, size_factors=factors,
-                             ignore_threshold=None if args.no_ignore_regions
-                             else min(args.ignore_threshold, args.score_threshold))
+                             max_overlap=args.max_overlap, road=road, size_jitter=jitter,
+                             ignore_threshold=None if args.no_ignore_regions else ignore_threshold(args))
 
 
-def scene_size_factors(scene) -> tuple:
-    """``((x_centre, low, high), ...)``: per carriageway of ``scene``, its centre line (m) and the range of factors its
-    vehicles' sizes are drawn at (``size_scale`` times ``[1 - j, 1 + j]``, j the traffic's ``size_jitter``)."""
-    j = float(scene.traffic.size_jitter)
-    road = scene.road
-    return tuple((0.5 * sum(road.span(c)), float(c.size_scale) * (1 - j), float(c.size_scale) * (1 + j))
-                 for c in road.carriageways)
+def ignore_threshold(args) -> float:
+    """``--ignore-threshold`` as given (checked against the score threshold by the checks), else the default
+    :data:`IGNORE_THRESHOLD`, or the ``--score-threshold`` when that is lower."""
+    if args.ignore_threshold is not None:
+        return args.ignore_threshold
+    return min(IGNORE_THRESHOLD, args.score_threshold)
 
 
 def run(args) -> int:

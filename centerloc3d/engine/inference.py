@@ -43,6 +43,14 @@ def load_model(checkpoint, device: str | torch.device = "cpu") -> tuple[CenterLo
     return model_from_state(state, device), state["config"]
 
 
+def input_settings(data: dict) -> dict:
+    """``input_size``, ``resize``, ``crop`` and ``far_stretch`` of a checkpoint's ``data`` config section (a mapping),
+    as the Predictor and the INT8 calibration build each input from them (the dataset's defaults where absent)."""
+    return {"input_size": tuple(data.get("input_size", (512, 512))), "resize": data.get("resize", "letterbox"),
+            "crop": None if data.get("crop") is None else tuple(data["crop"]),
+            "far_stretch": None if data.get("far_stretch") is None else tuple(data["far_stretch"])}
+
+
 @dataclass
 class Predictor:
     """Runs a model on images of known cameras.
@@ -103,10 +111,7 @@ class Predictor:
         state = training_state(checkpoint)
         cfg = state["config"]
         data, ev = cfg.get("data", {}), cfg.get("eval", {})
-        kw = dict(input_size=tuple(data.get("input_size", (512, 512))), resize=data.get("resize", "letterbox"),
-                  crop=None if data.get("crop") is None else tuple(data["crop"]),
-                  far_stretch=None if data.get("far_stretch") is None else tuple(data["far_stretch"]),
-                  K=ev.get("K", 100), score_threshold=(ev["predict_threshold"] if operating_point
+        kw = dict(**input_settings(data), K=ev.get("K", 100), score_threshold=(ev["predict_threshold"] if operating_point
                                                        and ev.get("predict_threshold") is not None
                                                        else ev.get("score_threshold", 0.1)),
                   one_class_per_peak=bool(ev.get("one_class_per_peak", False)),

@@ -7,7 +7,7 @@ per frame, only the detections that pass :class:`PseudoLabelChecks`:
 - ``score``: the peak's score is at least ``score_threshold``;
 - ``size``: each of ``(l, w, h)`` lies within its type's prior range
   (:data:`vehicle_meshes.types.SIZE_PRIORS`, measured on real labels), widened
-  by ``size_tolerance`` and, with ``size_factors``, times the factors the scene
+  by ``size_tolerance`` and, with a scene's ``road``, times the factors the scene
   draws its vehicles at on the detection's carriageway (its ``size_scale`` and
   the traffic's ``size_jitter``: a model trained on that scene decodes the
   sizes vehicles there appear at, e.g. 0.8x on scene A_real's far side);
@@ -61,9 +61,11 @@ class PseudoLabelChecks:
         road_x: ``(x_min, x_max)`` (m) across the road, or None.
         road_y: ``(y_min, y_max)`` (m) along the road, or None.
         max_overlap: largest ground-footprint IoU with a kept, higher-scored detection.
-        size_factors: ``((x_centre, low, high), ...)``: per carriageway (its centre line, m across the road), the
-            range of factors the scene draws its vehicles' sizes at; a detection takes its nearest carriageway's
-            and the prior range becomes ``[low_prior low (1 - t), high_prior high (1 + t)]``; None: ``(1, 1)``.
+        road: a scene's :class:`~centerloc3d.scene.RoadSection`, or None: each detection's prior range times the
+            factors that scene draws sizes at on its carriageway (:meth:`~centerloc3d.scene.RoadSection.carriageway_at`
+            its x): ``[low_prior s (1 - j) (1 - t), high_prior s (1 + j) (1 + t)]``, s its ``size_scale``;
+            None: the prior's range alone.
+        size_jitter: ``j``, the scene's ``traffic.size_jitter`` (with ``road``).
         ignore_threshold: least score of a removed detection that becomes an ignore region of its frame
             (:attr:`ignored`); None: none (removed detections are background, as before).
 
@@ -78,7 +80,8 @@ class PseudoLabelChecks:
     road_x: tuple[float, float] | None = None
     road_y: tuple[float, float] | None = None
     max_overlap: float = 0.3
-    size_factors: tuple | None = None
+    road: object = None
+    size_jitter: float = 0.0
     ignore_threshold: float | None = None
     removed: dict = field(default_factory=lambda: {c: 0 for c in CHECKS})
     kept: int = 0
@@ -93,12 +96,8 @@ class PseudoLabelChecks:
         if self.ignore_threshold is not None and not 0.0 <= self.ignore_threshold <= self.score_threshold:
             raise ValueError(f"ignore_threshold must lie in [0, score_threshold = {self.score_threshold}], "
                              f"got {self.ignore_threshold}")
-        if self.size_factors is not None:
-            f = np.asarray(self.size_factors, dtype=np.float64)
-            if f.ndim != 2 or f.shape[1] != 3 or not len(f) or not np.all(np.isfinite(f)) \
-                    or np.any(f[:, 1] <= 0) or np.any(f[:, 1] > f[:, 2]):
-                raise ValueError(f"size_factors must be ((x_centre, low, high), ...) with 0 < low <= high, "
-                                 f"got {self.size_factors!r}")
+        if not 0.0 <= self.size_jitter < 1.0:
+            raise ValueError(f"size_jitter must lie in [0, 1), got {self.size_jitter}")
 
     def failures(self, det, P: np.ndarray) -> list[str | None]:
         """The first check each detection of ``det`` fails (None: kept), in :data:`CHECKS` order.
@@ -139,13 +138,13 @@ class PseudoLabelChecks:
         return verdict
 
     def factors_at(self, x: np.ndarray) -> np.ndarray:
-        """``(N, 2)`` the ``(low, high)`` size factors of the carriageway nearest to each ``x (N,)`` (m); ones without
-        ``size_factors``."""
+        """``(N, 2)`` the ``(low, high)`` size factors at each ``x (N,)`` (m): ``size_scale (1 -+ size_jitter)`` of
+        ``road``'s carriageway there; ones without ``road``."""
         x = np.asarray(x, dtype=np.float64).reshape(-1)
-        if self.size_factors is None:
+        if self.road is None:
             return np.ones((len(x), 2))
-        f = np.asarray(self.size_factors, dtype=np.float64)
-        return f[np.argmin(np.abs(x[:, None] - f[None, :, 0]), axis=1), 1:]
+        scale = np.array([self.road.carriageway_at(float(v)).size_scale for v in x], dtype=np.float64)
+        return scale[:, None] * np.array([1.0 - self.size_jitter, 1.0 + self.size_jitter])
 
     def _on_road(self, ground_xy: np.ndarray, P: np.ndarray) -> np.ndarray:
         ok = np.ones(len(ground_xy), dtype=bool)
@@ -217,7 +216,8 @@ def pseudo_label(checkpoint, input_path, out_dir, checks: PseudoLabelChecks, cal
               "ignore_regions": sum(len(r) for r in checks.ignored.values()),
               "settings": {"score_threshold": checks.score_threshold, "size_tolerance": checks.size_tolerance,
                            "max_reprojection": checks.max_reprojection, "max_overlap": checks.max_overlap,
-                           "ignore_threshold": checks.ignore_threshold, "size_factors": checks.size_factors,
+                           "ignore_threshold": checks.ignore_threshold, "scene_sizes": checks.road is not None,
+                           "size_jitter": checks.size_jitter,
                            "road_mask": checks.road_mask is not None, "road_x": checks.road_x, "road_y": checks.road_y},
               "checkpoint": str(checkpoint)}
     write_bytes_atomic(Path(out_dir) / "pseudo_labels.json", (json.dumps(report, indent=2) + "\n").encode())

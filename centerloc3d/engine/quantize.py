@@ -38,15 +38,13 @@ def calibration_inputs(root, checkpoint, input_size, frames: int = DEFAULT_CALIB
 
     from ..data.dataset import Source, SVLD3DDataset, normalize_image
     from ..data.transforms import to_input_size
-    from .inference import _bare_sample, training_state
+    from .inference import _bare_sample, input_settings, training_state
 
     if int(frames) < 1:
         raise ValueError(f"--calib-frames must be at least 1, got {frames}")
     cfg = training_state(checkpoint)["config"]
-    data = cfg.get("data", {})
-    resize = data.get("resize", "letterbox")
-    crop = None if data.get("crop") is None else tuple(data["crop"])
-    stretch = None if data.get("far_stretch") is None else tuple(data["far_stretch"])
+    settings = input_settings(cfg.get("data", {}))
+    resize, crop, stretch = settings["resize"], settings["crop"], settings["far_stretch"]
     try:
         dataset = SVLD3DDataset([Source(str(root), split=split)], input_size=tuple(input_size), resize=resize,
                                 crop=crop, augment=None)

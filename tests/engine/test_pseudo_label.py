@@ -102,33 +102,38 @@ def test_the_command_writes_a_training_root_of_checked_labels(one_step_checkpoin
 
 
 # --------------------------------------------------------------------------- the scene's size factors
-def test_the_scene_size_factors_are_each_carriageways_size_scale_times_its_jitter():
+def _a_real():
     from pathlib import Path
 
-    from centerloc3d.cli.pseudo_label import scene_size_factors
     from centerloc3d.scene import load_scene
 
+    return load_scene(Path(__file__).parents[2] / "scenes" / "A_real.yaml")
+
+
+def test_the_scene_size_factors_are_each_carriageways_size_scale_times_its_jitter():
     # scenes/A_real.yaml: toward 3 x 3.48 m from 3.24 m at 0.9, away 3 x 2.83 m from 16.57 m at 0.8; jitter 0.15
-    got = scene_size_factors(load_scene(Path(__file__).parents[2] / "scenes" / "A_real.yaml"))
-    np.testing.assert_allclose(got, [(3.24 + 1.5 * 3.48, 0.9 * 0.85, 0.9 * 1.15),
-                                     (16.57 + 1.5 * 2.83, 0.8 * 0.85, 0.8 * 1.15)], rtol=1e-12)
+    scene = _a_real()
+    assert scene.traffic.size_jitter == 0.15
+    checks = PseudoLabelChecks(road=scene.road, size_jitter=0.15)
+    np.testing.assert_allclose(checks.factors_at(np.array([3.24 + 1.5 * 3.48, 16.57 + 1.5 * 2.83])),
+                               [(0.9 * 0.85, 0.9 * 1.15), (0.8 * 0.85, 0.8 * 1.15)], rtol=1e-12)
 
 
 def test_a_car_drawn_small_on_the_far_side_passes_there_and_not_on_the_near_side():
-    factors = ((8.46, 0.765, 1.035), (20.815, 0.68, 0.92))
     small, long_ = (3.0, 1.0, 0.80), (6.0, 1.8, 1.45)  # w 1.0 < 1.55 x 0.9 x 0.765 = 1.067 but > 1.55 x 0.9 x 0.68 = 0.949
     det = _detections([(0, 0.9, (8.0, 40.0, 0.4), small, 0.0), (0, 0.9, (20.0, 60.0, 0.4), small, 0.0),
                        (0, 0.9, (8.0, 80.0, 0.725), long_, 0.0), (0, 0.9, (20.0, 100.0, 0.725), long_, 0.0)])
-    # without factors the prior's range: the small car fails on both sides, the 6 m one (< 5.6 x 1.1) passes on both
+    # without the scene the prior's range: the small car fails on both sides, the 6 m one (< 5.6 x 1.1) passes on both
     assert PseudoLabelChecks().failures(det, CAM.P) == ["size", "size", None, None]
-    # with them: l 6.0 > 5.6 x 1.1 x 0.92 = 5.67 on the far side only
-    checks = PseudoLabelChecks(size_factors=factors)
+    # with A_real's (near 0.765-1.035, far 0.68-0.92): l 6.0 > 5.6 x 1.1 x 0.92 = 5.67 on the far side only
+    checks = PseudoLabelChecks(road=_a_real().road, size_jitter=0.15)
     assert checks.failures(det, CAM.P) == ["size", None, None, "size"]
+    # the carriageway whose centre line is nearest (8.46 m and 20.815 m)
     np.testing.assert_allclose(checks.factors_at(np.array([0.0, 14.0, 15.0, 30.0])),
                                [(0.765, 1.035), (0.765, 1.035), (0.68, 0.92), (0.68, 0.92)])
-    for bad in (((8.0, 1.1, 1.0),), ((8.0, 0.0, 1.0),), ((8.0, 0.9),), ()):
-        with pytest.raises(ValueError, match="size_factors"):
-            PseudoLabelChecks(size_factors=bad)
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="size_jitter"):
+            PseudoLabelChecks(road=_a_real().road, size_jitter=bad)
 
 
 # --------------------------------------------------------------------------- ignore regions
@@ -186,3 +191,21 @@ def test_the_command_writes_each_frames_ignore_regions_into_its_annotation(one_s
     assert main(["pseudo-label", "--checkpoint", str(ckpt), "--scene", str(scene), str(root / "JPEGImages"),
                  "--out", str(tmp_path / "none"), "--score-threshold", str(cut), "--no-ignore-regions", "--quiet"]) == 0
     assert all(len(read_annotation(f).ignore) == 0 for f in (tmp_path / "none" / "Annotations").glob("*.xml"))
+
+
+def test_the_ignore_threshold_defaults_to_0_1_or_the_score_threshold_and_an_explicit_one_above_it_is_refused():
+    from argparse import Namespace
+
+    from centerloc3d.cli.pseudo_label import checks_from_args
+
+    def args(score, ignore, off=False):
+        return Namespace(road_scene=None, scene=None, road_mask=None, score_threshold=score, size_tolerance=0.1,
+                         max_reprojection=0.15, max_overlap=0.3, ignore_threshold=ignore, no_ignore_regions=off,
+                         no_scene_sizes=False)
+
+    assert checks_from_args(args(0.5, None)).ignore_threshold == 0.1
+    assert checks_from_args(args(0.05, None)).ignore_threshold == 0.05
+    assert checks_from_args(args(0.5, 0.3)).ignore_threshold == 0.3
+    assert checks_from_args(args(0.5, None, off=True)).ignore_threshold is None
+    with pytest.raises(ValueError, match="ignore_threshold"):
+        checks_from_args(args(0.5, 0.6))
