@@ -42,5 +42,11 @@ schedule:
 # predict_threshold: the operating point `centerloc3d predict` uses by default (0.2, chosen on our three real
 # frames with hand-drawn boxes: at 0.3-0.4 it misses real cars that score 0.2-0.3, below 0.1 false positives rise;
 # docs/synthetic_to_real.md, "Read again"); score_threshold stays low for AP
-eval: {K: 64, score_threshold: 0.05, one_class_per_peak: true, predict_threshold: 0.2}
+# max_distance: the model reports the boxes whose centre stands within 120 m of the camera's foot (the issue's range,
+# the paper's D_ry of scene A). On the val split (seed 0, score 0.2) the detections at 120-140 m were 47-54 % of them
+# at 3D IoU >= 0.5 with a vehicle (70 % at 100-120 m, 86-91 % at 40-100 m): the cut at 120 m leaves every car within
+# 120 m found as before (773 and 792 of 940, round 0 and the demo's model; 118 m loses 7-8) and the detections not
+# matched in 3D 2.30-2.36 -> 1.57-1.42 a frame (docs/synthetic_to_real.md, "A reporting range"); pseudo-label and
+# calibrate-sizes see every detection; `--max-distance none` for the whole road
+eval: {K: 64, score_threshold: 0.05, one_class_per_peak: true, predict_threshold: 0.2, max_distance: 120}
 log: {tensorboard: true, images: 2}

@@ -236,6 +236,11 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
     rectangle's box where the labellers put theirs (3D IoU 0.72 with them, +0.20 m): lifted with ``fit_scale``, sized
     by the factors mean(labels) / mean(lifted) of the excerpt, re-placed from its 2D centroid at the new half height
     (:func:`centerloc3d.annotate.anchor_check.calibrated_boxes` with ``centroid``).
+
+    ``found_within``: the vehicles within ``along`` m found in 2D. ``misplaced_3d`` (``misplaced_3d_official_like``):
+    the detections that found a vehicle in 2D, at any distance, with 3D IoU < 0.5 with its fit-scale (official-like)
+    lifted box; with ``false_positives`` they are the detections a count matched in 3D would call false positives
+    (duplicates on a found vehicle aside).
     """
     from centerloc3d.annotate.anchor_check import anchor_check, calibrated_boxes
     from centerloc3d.annotate.lift import lift_frame
@@ -251,7 +256,8 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
     factors = (anchor_check(camera, [o for _, _, objs in read_flat_list(OFFICIAL_EXCERPT) for o in objs])["factors"]
                if official else None)
     out = {"frames": {}, "vehicles": 0, "found": 0, "false_positives": 0, "within": along, "vehicles_within": 0,
-           "found_3d": 0, "along_error_m": [],
+           "found_within": 0, "found_3d": 0, "misplaced_3d": 0, "misplaced_3d_official_like": 0 if official else -1,
+           "along_error_m": [],
            "found_3d_official": 0 if official else -1, "within_official": 0, "official_sizes": official,
            "found_3d_official_like": 0 if official else -1, "within_official_like": 0,
            "official_like_factors": None if factors is None else [float(f) for f in factors],
@@ -279,7 +285,8 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
             j = matched.get(k)
             return j is not None and iou3d(truth[k:k + 1], det_boxes[j:j + 1])[0, 0] >= 0.5
 
-        frame_out = {k: m[k] for k in ("vehicles", "found", "false_positives")} | {"vehicles_within": 0, "found_3d": 0}
+        frame_out = {k: m[k] for k in ("vehicles", "found", "false_positives")} | {
+            "vehicles_within": 0, "found_within": 0, "found_3d": 0, "misplaced_3d": 0}
         for k, x in enumerate(lifted[:, 0]):
             d = out["by_direction"][road.direction_at(x)]
             d["vehicles"] += 1
@@ -287,6 +294,10 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
             within = lifted[k, 1] <= along
             if k in matched:
                 out["along_error_m"].append(float(det_boxes[matched[k], 1] - lifted[k, 1]))
+                frame_out["misplaced_3d"] += int(not hit(lifted, k))
+                if official:
+                    out["misplaced_3d_official_like"] += int(not hit(official_like, k))
+            frame_out["found_within"] += int(within and k in matched)
             for tally in (d, frame_out):
                 tally["vehicles_within"] += int(within)
                 tally["found_3d"] += int(within and hit(lifted, k))
@@ -297,7 +308,7 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
                 out["within_official_like"] += 1
                 out["found_3d_official_like"] += int(hit(official_like, k))
         out["frames"][frame] = frame_out
-        for k in ("vehicles", "found", "false_positives", "vehicles_within", "found_3d"):
+        for k in ("vehicles", "found", "false_positives", "vehicles_within", "found_within", "found_3d", "misplaced_3d"):
             out[k] += frame_out[k]
     out["threshold"] = threshold
     return out
@@ -355,6 +366,14 @@ def print_real_2d(boxes: dict) -> None:
           f"{d['parked']['vehicles']}), {boxes['false_positives']} detections on nothing "
           f"(score >= {boxes.get('threshold', PREDICT_THRESHOLD)}); per frame: " + ", ".join(
               f"{k[-6:]} {v['found']}/{v['vehicles']} ({v['false_positives']} FP)" for k, v in boxes["frames"].items()))
+    if "found_within" in boxes:
+        official_like = (f", {boxes['misplaced_3d_official_like'] + boxes['false_positives']} against the official-like "
+                         f"proxy" if boxes.get("misplaced_3d_official_like", -1) >= 0 else "")
+        print(f"   within {boxes['within']:.0f} m: {boxes['found_within']} of {boxes['vehicles_within']} found in 2D; "
+              f"detections a count in 3D would call false positives (on nothing, or found in 2D at 3D IoU < 0.5 with "
+              f"the lifted box): {boxes['misplaced_3d'] + boxes['false_positives']} against the fit-scale proxy"
+              f"{official_like}; per frame (fit-scale): " + ", ".join(
+                  f"{k[-6:]} {v['misplaced_3d'] + v['false_positives']}" for k, v in boxes["frames"].items()))
     err = np.asarray(boxes["along_error_m"])
     ways = ", ".join(f"{w} {d[w]['found_3d']} of {d[w]['vehicles_within']}" for w in ("toward", "away", "parked"))
     errors = (f"median error {np.median(err):+.2f} m, median |error| {np.median(np.abs(err)):.2f} m" if len(err)

@@ -360,7 +360,8 @@ class Store:
 
                 try:
                     self._predictor = Predictor.from_checkpoint(self.checkpoint, device="cpu",
-                                                                score_threshold=self.score_threshold, K=self.K)
+                                                                score_threshold=self.score_threshold, K=self.K,
+                                                                max_distance=False)  # every box: the labeller decides
                 except (ValueError, OSError, RuntimeError, KeyError, pickle.UnpicklingError) as exc:
                     raise AnnotateError(f"checkpoint {self.checkpoint}: cannot be loaded ({exc})") from None
             return self._predictor

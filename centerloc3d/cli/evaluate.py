@@ -48,7 +48,7 @@ def run(args) -> int:
                                  one_class_per_peak=None if args.one_class_per_peak is None else args.one_class_per_peak == "true",
                                  runtime=args.runtime, onnx=args.onnx, placement=args.placement,
                                  operating_threshold=args.operating_threshold, raw_sizes=args.raw_sizes,
-                                 far_view=args.far_view, size_anchor=args.size_anchor)
+                                 far_view=args.far_view, size_anchor=args.size_anchor, max_distance=args.max_distance)
     print(headline(result))
     if result["operating_point"] is not None:
         print(summary_line(result["operating_point"]))

@@ -36,8 +36,8 @@ def add_parser(sub) -> None:
 
 
 def add_decoding_arguments(p) -> None:
-    """``--placement centroid|base``, ``--raw-sizes``, ``--size-anchor bottom|centroid`` and ``--far-view`` (default
-    None: the checkpoint's ``eval`` settings), for predict and eval."""
+    """``--placement centroid|base``, ``--raw-sizes``, ``--size-anchor bottom|centroid``, ``--far-view`` and
+    ``--max-distance`` (default None: the checkpoint's ``eval`` settings), for predict and eval."""
     from ..constants import PLACEMENTS, SIZE_ANCHORS
 
     p.add_argument("--placement", choices=PLACEMENTS, default=None,
@@ -55,6 +55,25 @@ def add_decoding_arguments(p) -> None:
                         "alone, or a mapping such as '{\"crop\": [0.03125, 0.1111, 0.6979, 0.7037], \"from_m\": 90}' "
                         "(keys: crop, from_m, margin_m, overlap_iou); "
                         "default: the checkpoint's")
+    p.add_argument("--max-distance", type=max_distance_argument, default=None, metavar="M|none",
+                   help="the reporting range: drop boxes whose centre stands farther than M metres from the camera's "
+                        "foot (eval.max_distance); 'none' for no limit; default: the checkpoint's")
+
+
+def max_distance_argument(text: str):
+    """``--max-distance``: False for ``none``, else a finite distance > 0 (m)."""
+    import argparse
+    import math
+
+    if text.strip().lower() == "none":
+        return False
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"a distance > 0 in metres or 'none', got {text!r}")
+    return value
 
 
 def far_view_argument(text: str):
@@ -102,6 +121,6 @@ def run(args) -> int:
                      progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device,
                      brno_json=args.brno_json, runtime=args.runtime, onnx=args.onnx,
                      overlap=not args.sequential, placement=args.placement, raw_sizes=args.raw_sizes,
-                     far_view=args.far_view, size_anchor=args.size_anchor)
+                     far_view=args.far_view, size_anchor=args.size_anchor, max_distance=args.max_distance)
     print(result.summary())
     return 130 if result.interrupted else 0

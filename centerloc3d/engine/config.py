@@ -152,6 +152,10 @@ class EvalSection:
         "what size_scale keeps of a decoded box: bottom (its bottom face's centre: the box grows upwards where the "
         "network's box stood) or centroid (its 2D centroid, back-projected again at the calibrated half height: "
         "eq. 6 with the calibrated height)")))
+    max_distance: float | None = field(default=None, metadata=spec(gt=0, doc=(
+        "the model's reporting range: predict and eval drop every box whose centre stands farther than this from "
+        "the camera's foot, hypot(x, y) in metres (the distance of the operating-point report); None: no limit. "
+        "pseudo-label and calibrate-sizes see every detection")))
     far_view: dict[str, Any] | None = field(default=None, metadata=spec(doc=(
         "a zoomed second view of the far road: {crop: [left, top, right, bottom] fractions of the image, from_m, "
         "margin_m (5), overlap_iou (0.1)}; the network also runs on that window resized to the input size, and its "

@@ -108,7 +108,8 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
                         K: int | None = None, score_threshold: float | None = None, flat_list=None,
                         progress: bool = True, one_class_per_peak: bool | None = None, runtime: str = "torch",
                         onnx=None, placement: str | None = None, operating_threshold: float | None = None,
-                        raw_sizes: bool = False, far_view=None, size_anchor: str | None = None) -> dict:
+                        raw_sizes: bool = False, far_view=None, size_anchor: str | None = None,
+                        max_distance=None) -> dict:
     """Run a checkpoint over a split and write ``metrics.json``, ``report.md`` and plots into ``out_dir``.
 
     ``operating_threshold``: the score of the report's operating-point section (truths found and detections on
@@ -119,7 +120,9 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
     (None: its own); ``raw_sizes``: the network's sizes, without the checkpoint's size calibration (``eval.size_scale``);
     ``size_anchor``: what that calibration keeps of a box (``'bottom'`` or ``'centroid'``; None: ``eval.size_anchor``);
     ``far_view``: a :class:`~centerloc3d.engine.far_view.FarView` replacing the checkpoint's ``eval.far_view``, False for the
-    main view alone, None for the checkpoint's.
+    main view alone, None for the checkpoint's; ``max_distance``: the reporting range replacing the checkpoint's
+    ``eval.max_distance`` (m, False for no limit, None for the checkpoint's): detections beyond it are dropped, the
+    truths there stay (missed).
     ``runtime``, ``onnx``: the network runner, as for :meth:`Predictor.from_checkpoint` (``'onnxruntime'`` with ``onnx``
     an exported model of this checkpoint, float32 or INT8, or None to export it on the fly); the preprocessing,
     decoding and metrics are the same for every runtime.
@@ -128,7 +131,7 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
         raise ValueError(f"--onnx {onnx} needs --runtime onnxruntime")
     predictor = Predictor.from_checkpoint(checkpoint, runtime=runtime, onnx=onnx, K=K, score_threshold=score_threshold,
                                           one_class_per_peak=one_class_per_peak, placement=placement, raw_sizes=raw_sizes,
-                                          far_view=far_view, size_anchor=size_anchor)
+                                          far_view=far_view, size_anchor=size_anchor, max_distance=max_distance)
     operating_threshold = _operating_threshold(checkpoint, operating_threshold, predictor.score_threshold)
     dataset = SVLD3DDataset([Source(str(root), split=split, flat_list=flat_list)], input_size=predictor.input_size,
                             resize=predictor.resize, crop=predictor.crop, augment=None)
@@ -157,6 +160,7 @@ def evaluate_checkpoint(checkpoint, root, split: str | None = "test", out_dir=No
                                "one_class_per_peak": predictor.one_class_per_peak, "placement": predictor.placement,
                                "size_scale": predictor.size_scale, "size_anchor": predictor.size_anchor,
                                "far_view": None if predictor.far_view is None else predictor.far_view.to_config(),
+                               "max_distance": predictor.max_distance,
                                "regions": {k: list(v) for k, v in regions.items()},
                                "skipped_files": list(dataset.skipped), "n_skipped_files": len(dataset.skipped)})
     if out_dir is not None:

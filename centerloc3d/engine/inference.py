@@ -6,6 +6,7 @@ in world coordinates of that image's camera (``P`` of the original image).
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -66,6 +67,8 @@ class Predictor:
         size_anchor: what the size calibration keeps of a box, ``'bottom'`` or ``'centroid'`` (``eval.size_anchor``).
         far_view: a :class:`~centerloc3d.engine.far_view.FarView` or its ``eval.far_view`` mapping: the network also
             runs on that window of each image and its detections replace the main view's far ones; None or False: one view.
+        max_distance: the reporting range (m, ``eval.max_distance``): detections whose box centre stands farther from
+            the camera's foot, ``hypot(x, y)``, are dropped (after the far view's merge); None or False: no limit.
         channels_last: run in channels-last memory format (faster on CPU).
         runner: the network runner, ``images (B, 3, H, W) -> dict of head maps``
             (:class:`~centerloc3d.engine.onnx_export.TorchRunner` of ``model`` when None, or an
@@ -85,6 +88,7 @@ class Predictor:
     size_scale: dict | None = None
     size_anchor: str = "bottom"
     far_view: FarView | None = None
+    max_distance: float | None = None
     channels_last: bool = True
     runner: object = None
 
@@ -102,7 +106,8 @@ class Predictor:
         ``operating_point``: the score threshold is the config's ``eval.predict_threshold`` where it has one (the
         model's operating point, for predictions) instead of ``eval.score_threshold`` (for evaluation);
         ``raw_sizes``: decode the network's sizes, without the checkpoint's size calibration (``eval.size_scale``);
-        ``far_view``: replaces the checkpoint's ``eval.far_view`` (a :class:`FarView`, or False for the main view alone).
+        ``far_view``: replaces the checkpoint's ``eval.far_view`` (a :class:`FarView`, or False for the main view alone);
+        ``max_distance``: replaces the checkpoint's ``eval.max_distance`` (metres, or False for no limit).
         """
         from .onnx_export import check_runtime
 
@@ -118,7 +123,7 @@ class Predictor:
                   placement=ev.get("placement", "centroid"),
                   size_scale=None if raw_sizes else ev.get("size_scale"),
                   size_anchor=ev.get("size_anchor", "bottom"),
-                  far_view=ev.get("far_view"))
+                  far_view=ev.get("far_view"), max_distance=ev.get("max_distance"))
         kw.update({k: v for k, v in overrides.items() if v is not None})
         if runtime == "onnxruntime":
             from ..io.files import file_digest
@@ -142,6 +147,10 @@ class Predictor:
             self.far_view = None
         elif not isinstance(self.far_view, FarView):
             self.far_view = FarView.from_config(self.far_view)  # a config mapping, or None
+        if self.max_distance is False:  # the override for "no limit"
+            self.max_distance = None
+        if self.max_distance is not None and not (math.isfinite(self.max_distance) and self.max_distance > 0):
+            raise ValueError(f"max_distance must be a finite distance > 0 (m) or None, got {self.max_distance!r}")
         self._size_factors = size_scale_matrix(self.size_scale)
         if self.runner is None:
             from .onnx_export import TorchRunner
@@ -159,11 +168,13 @@ class Predictor:
         """Detections of uint8 RGB ``images`` whose cameras are ``P`` (each ``(3, 4)``, original pixels)."""
         self.last_seconds = 0.0
         dets = self._view(images, P, self.crop, self.far_stretch)
-        if self.far_view is None:
+        if self.far_view is not None:
+            far = self._view(images, P, self.far_view.crop)
+            dets = [merge_views(d, f, p, crop_box((im.shape[1], im.shape[0]), self.far_view.crop), self.far_view)
+                    for d, f, p, im in zip(dets, far, P, images)]
+        if self.max_distance is None:
             return dets
-        far = self._view(images, P, self.far_view.crop)
-        return [merge_views(d, f, p, crop_box((im.shape[1], im.shape[0]), self.far_view.crop), self.far_view)
-                for d, f, p, im in zip(dets, far, P, images)]
+        return [d.select(np.hypot(d.box3d[:, 0], d.box3d[:, 1]) <= self.max_distance) for d in dets]
 
     def _view(self, images, P, crop, far_stretch=None) -> list[Detections]:
         """The detections of one view: each image's ``crop`` resized to the input size (then ``far_stretch``;

@@ -517,7 +517,8 @@ class _Deliver:
 
 
 def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str = "torch", onnx=None, batch: int = 1,
-                    placement: str | None = None, raw_sizes: bool = False, far_view=None, size_anchor: str | None = None):
+                    placement: str | None = None, raw_sizes: bool = False, far_view=None, size_anchor: str | None = None,
+                    max_distance=None):
     """The :class:`~centerloc3d.engine.inference.Predictor` of ``checkpoint`` (device default: CUDA when present, else CPU;
     ``runtime='onnxruntime'``: the CPU, the ``onnx`` file or the checkpoint exported into a cache file, dynamic batch when ``batch > 1``)."""
     import torch
@@ -527,11 +528,12 @@ def _load_predictor(checkpoint: Path, device, K, score_threshold, runtime: str =
     if runtime == "onnxruntime":
         return Predictor.from_checkpoint(checkpoint, device=device, runtime=runtime, onnx=onnx, dynamic_batch=batch > 1,
                                          K=K, score_threshold=score_threshold, operating_point=True, placement=placement,
-                                         raw_sizes=raw_sizes, far_view=far_view, size_anchor=size_anchor)
+                                         raw_sizes=raw_sizes, far_view=far_view, size_anchor=size_anchor,
+                                         max_distance=max_distance)
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
     return Predictor.from_checkpoint(checkpoint, device=dev, runtime=runtime, K=K, score_threshold=score_threshold,
                                      operating_point=True, placement=placement, raw_sizes=raw_sizes, far_view=far_view,
-                                     size_anchor=size_anchor)
+                                     size_anchor=size_anchor, max_distance=max_distance)
 
 
 # --------------------------------------------------------------------------- the job
@@ -547,7 +549,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             score_threshold: float | None = None, K: int | None = None, device=None, brno_json=None,
             runtime: str = "torch", onnx=None, ground=None, select=None, overlap: bool = True,
             placement: str | None = None, raw_sizes: bool = False, far_view=None,
-            size_anchor: str | None = None) -> PredictResult:
+            size_anchor: str | None = None, max_distance=None) -> PredictResult:
     """Run a checkpoint over an image, a folder of images or a video and write the results under ``out_dir``.
 
     Args:
@@ -570,6 +572,8 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
         size_anchor: what that calibration keeps of a box, ``'bottom'`` or ``'centroid'`` (None: ``eval.size_anchor``).
         far_view: replaces the checkpoint's ``eval.far_view`` (a :class:`~centerloc3d.engine.far_view.FarView`, or False:
             the main view alone); None: the checkpoint's.
+        max_distance: replaces the checkpoint's reporting range ``eval.max_distance`` (m, or False: no limit); None:
+            the checkpoint's.
         device: torch device (default: CUDA when present, else CPU).
         brno_json: for a video, also write this BrnoCompSpeed system output file
             (:class:`BrnoSystemWriter`: the camera, every detection as its own one-frame car; untracked).
@@ -633,7 +637,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
     # onnxruntime's threads sleep between frames (the Predictor's default spin=False): spinning, they take the cores
     # the preprocessing, the decoding and the reader and writer threads need
     predictor = _load_predictor(checkpoint, device, K, score_threshold, runtime, onnx, int(batch), placement, raw_sizes,
-                                far_view, size_anchor)  # a bad checkpoint fails here, before anything is written
+                                far_view, size_anchor, max_distance)  # a bad checkpoint fails here, before anything is written
     tally = _Tally()
     written_calibs: set[str] = set()
     interrupted = False

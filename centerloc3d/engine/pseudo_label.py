@@ -205,7 +205,8 @@ def pseudo_label(checkpoint, input_path, out_dir, checks: PseudoLabelChecks, cal
     out = Path(out_dir)
     threshold = checks.score_threshold if checks.ignore_threshold is None else checks.ignore_threshold
     result = predict(checkpoint, input_path, out, calib=calib, scene=scene, ground=ground, progress=progress, K=K,
-                     score_threshold=threshold, video_out=False, select=checks)
+                     score_threshold=threshold, video_out=False, select=checks,
+                     max_distance=False)  # every detection: the checks (road, region) decide, not the reporting range
     for name, rects in checks.ignored.items():
         path = out / "Annotations" / f"{name}.xml"
         write_annotation(replace(read_annotation(path), ignore=np.array(rects, dtype=np.float64)), path)

@@ -80,7 +80,7 @@ def detected_sizes(checkpoint, input_path, calib=None, scene=None, ground=None, 
     from .predict import FrameCameras, open_input
 
     predictor = Predictor.from_checkpoint(checkpoint, operating_point=True, raw_sizes=True,
-                                          score_threshold=score_threshold)
+                                          score_threshold=score_threshold, max_distance=False)  # every detection
     cameras = FrameCameras(calib=calib, scene=scene, ground=ground)
     source = open_input(input_path)
     sizes: dict[str, list] = {}

@@ -157,3 +157,32 @@ def test_an_override_is_json_or_a_yaml_file_and_a_bad_one_names_what_is_wrong(tm
     background = yaml.safe_load(demo_real.derived_scene(occluders).read_text())["background"]
     assert background["occluders"] == occluders["background"]["occluders"] and len(background["parked"]) == 1
     assert "occluders" not in yaml.safe_load(demo_real.derived_scene().read_text())["background"]
+
+
+def test_a_box_found_in_2d_but_misplaced_along_the_road_counts_as_a_3d_false_positive(tmp_path, demo_real):
+    """Each hand box of one frame lifted (fit-scale) and given as a detection, one of them moved 1.5 m along the
+    road: it still finds its car in 2D (checked here) but no longer at 3D IoU 0.5, so the report counts it among the
+    detections a 3D count calls false positives, and only it; the vehicles within 120 m found in 2D are all of them."""
+    from centerloc3d.geometry import boxes_from_vertices
+    from centerloc3d.metrics.iou import iou3d
+
+    camera = read_calibration(demo_real.official_calibration(), (1920, 1080))
+    frame = "session0_center_005826"
+    b = read_hand_boxes(demo_real.BOXES_2D)[frame]
+    dets = lift_frame(camera, b["vehicles"], b["types"], fit_scale=True)
+    truth = boxes_from_vertices(np.stack([o.vertex3d for o in dets]))
+    k = int(np.argmin(truth[:, 1]))  # the nearest car: 1.5 m is a small shift in its image
+    moved = dets[k].vertex3d + np.array([0.0, 1.5, 0.0])
+    uv, rect = camera.project(moved), b["vehicles"][k]
+    assert iou2d(np.r_[rect[:2], rect[2:] - rect[:2]][None], np.r_[uv.min(0), uv.max(0) - uv.min(0)][None])[0, 0] >= 0.5
+    assert iou3d(boxes_from_vertices(moved[None]), truth[k:k + 1])[0, 0] < 0.5
+    dets[k].vertex3d = moved
+    for o in dets:
+        o.extra["score"] = "0.9"
+    (tmp_path / "Annotations").mkdir()
+    _write(tmp_path, frame, dets)
+    report = demo_real.real_2d_report(tmp_path)
+    within = int((truth[:, 1] <= 120).sum())
+    assert (report["found"], report["false_positives"], report["misplaced_3d"]) == (len(dets), 0, 1)
+    assert report["found_within"] == report["vehicles_within"] == within and report["found_3d"] == within - 1
+    assert report["frames"][frame]["misplaced_3d"] == 1
