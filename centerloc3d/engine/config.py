@@ -154,7 +154,8 @@ class EvalSection:
         "eq. 6 with the calibrated height)")))
     max_distance: float | None = field(default=None, metadata=spec(gt=0, doc=(
         "the model's reporting range: predict and eval drop every box whose centre stands farther than this from "
-        "the camera's foot, hypot(x, y) in metres (the distance of the operating-point report); None: no limit. "
+        "the camera's foot in metres (read off each image's P; in the paper's road frame hypot(x, y), the distance "
+        "of the operating-point report); None: no limit. "
         "pseudo-label and calibrate-sizes see every detection")))
     far_view: dict[str, Any] | None = field(default=None, metadata=spec(doc=(
         "a zoomed second view of the far road: {crop: [left, top, right, bottom] fractions of the image, from_m, "

@@ -25,7 +25,7 @@ frames it places the three cars there 1-2 m too near (docs/synthetic_to_real.md,
 "A zoomed second view of the far road").
 
 Distances are those of the detection's centre from the camera's foot, read off
-``P`` (:func:`~centerloc3d.geometry.road_frame.projection_centre`), so the rule holds for any calibration's world frame.
+``P`` (:func:`~centerloc3d.geometry.road_frame.distance_from_foot`), so the rule holds for any calibration's world frame.
 
 The far view's ``vertex2d`` are the projections of its decoded 3D boxes, not
 the vertex head's output: that head regresses absolute input positions
@@ -43,7 +43,7 @@ import numpy as np
 
 from ..decode import Detections
 from ..geometry import box_vertices, project_points
-from ..geometry.road_frame import projection_centre
+from ..geometry.road_frame import distance_from_foot
 from ..metrics.iou import iou_bev
 
 KEYS = ("crop", "from_m", "margin_m", "overlap_iou")
@@ -137,15 +137,13 @@ def merge_views(main: Detections, far: Detections, P, window, view: FarView) -> 
     Returns:
         The merged detections, sorted by descending score.
     """
-    foot = projection_centre(P)[:2]
-    dist = lambda d: np.hypot(d.center3d[:, 0] - foot[0], d.center3d[:, 1] - foot[1])
+    dist = lambda d: distance_from_foot(P, d.center3d)
     near_kept = main.select(dist(main) < view.from_m + view.margin_m)
     far = with_projected_boxes(far, P)  # once: the window test and the output both use them
     far_kept = far.select((dist(far) >= view.from_m - view.margin_m) & inside_window(far, window))
     if len(near_kept) and len(far_kept):
         iou = iou_bev(near_kept.box3d, far_kept.box3d)
-        mid = np.hypot((near_kept.center3d[:, None, 0] + far_kept.center3d[None, :, 0]) / 2 - foot[0],
-                       (near_kept.center3d[:, None, 1] + far_kept.center3d[None, :, 1]) / 2 - foot[1])
+        mid = distance_from_foot(P, (near_kept.center3d[:, None, :2] + far_kept.center3d[None, :, :2]) / 2)
         same = iou > view.overlap_iou
         far_owns = mid >= view.from_m
         drop_near = (same & far_owns).any(axis=1)

@@ -19,6 +19,7 @@ from ..data.transforms import crop_box, to_input_size
 from ..decode import Detections, decode, size_scale_matrix
 from ..model import CenterLoc3D
 from .checkpoint import load_checkpoint
+from ..geometry.road_frame import distance_from_foot
 from .far_view import FarView, merge_views
 
 
@@ -68,7 +69,7 @@ class Predictor:
         far_view: a :class:`~centerloc3d.engine.far_view.FarView` or its ``eval.far_view`` mapping: the network also
             runs on that window of each image and its detections replace the main view's far ones; None or False: one view.
         max_distance: the reporting range (m, ``eval.max_distance``): detections whose box centre stands farther from
-            the camera's foot, ``hypot(x, y)``, are dropped (after the far view's merge); None or False: no limit.
+            the camera's foot (:func:`~centerloc3d.geometry.road_frame.distance_from_foot` of each image's ``P``) are dropped (after the far view's merge); None or False: no limit.
         channels_last: run in channels-last memory format (faster on CPU).
         runner: the network runner, ``images (B, 3, H, W) -> dict of head maps``
             (:class:`~centerloc3d.engine.onnx_export.TorchRunner` of ``model`` when None, or an
@@ -174,7 +175,7 @@ class Predictor:
                     for d, f, p, im in zip(dets, far, P, images)]
         if self.max_distance is None:
             return dets
-        return [d.select(np.hypot(d.box3d[:, 0], d.box3d[:, 1]) <= self.max_distance) for d in dets]
+        return [d.select(distance_from_foot(p, d.center3d) <= self.max_distance) for d, p in zip(dets, P)]
 
     def _view(self, images, P, crop, far_stretch=None) -> list[Detections]:
         """The detections of one view: each image's ``crop`` resized to the input size (then ``far_stretch``;

@@ -74,6 +74,18 @@ def projection_centre(P_cam) -> np.ndarray:
     return -np.linalg.solve(P[:, :3], P[:, 3])
 
 
+def distance_from_foot(P_cam, xy) -> np.ndarray:
+    """Ground distance (m) of world points ``xy (..., 2)`` (or more columns, x and y first) from the foot of the
+    projection centre of the ``(3, 4)`` matrix ``P_cam`` (world-to-image): ``hypot(x - cx, y - cy)``, shape ``(...)``.
+
+    In the paper's road frame the camera stands over the origin, so this is ``hypot(x, y)``; measured from the
+    matrix, it holds for any calibration's world frame.
+    """
+    foot = projection_centre(P_cam)[:2]
+    xy = np.asarray(xy, dtype=np.float64)
+    return np.hypot(xy[..., 0] - foot[0], xy[..., 1] - foot[1])
+
+
 def oriented_plane(plane, point) -> tuple[np.ndarray, float]:
     """``(n, d)`` of ``plane = (a, b, c, d)`` scaled to a unit normal ``n`` pointing to ``point``'s side.
 

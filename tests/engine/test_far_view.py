@@ -12,7 +12,7 @@ import pytest
 from centerloc3d.decode import Detections
 from centerloc3d.engine.far_view import FarView, inside_window, merge_views, with_projected_boxes
 from centerloc3d.geometry import CameraModel, box_vertices, project_points
-from centerloc3d.geometry.road_frame import projection_centre
+from centerloc3d.geometry.road_frame import distance_from_foot, projection_centre
 from centerloc3d.scene import load_scene
 
 EXE = Path(sys.executable).with_name("centerloc3d")
@@ -28,6 +28,11 @@ def test_camera_foot_of_the_papers_camera_and_of_a_shifted_world_frame():
     shift = np.eye(4)
     shift[:3, 3] = t
     np.testing.assert_allclose(projection_centre(cam.P @ shift)[:2], [-12.0, 30.0], atol=1e-9)
+    # distances from that foot, by hand: (-12, 30) itself 0, 3-4-5 and 6-8-10 triangles off it, (N, M) grids too
+    points = np.array([[-12.0, 30.0, 1.0], [-9.0, 34.0, 0.0], [-18.0, 22.0, 5.0]])
+    np.testing.assert_allclose(distance_from_foot(cam.P @ shift, points), [0.0, 5.0, 10.0], atol=1e-9)
+    np.testing.assert_allclose(distance_from_foot(cam.P, points), np.hypot(points[:, 0], points[:, 1]), atol=1e-9)
+    assert distance_from_foot(cam.P, np.zeros((2, 3, 2))).shape == (2, 3)
 
 
 P_HAND = CameraModel(focal=2000.0, tilt=0.2, pan=0.0, height=10.0, image_size=(1920, 1080)).P  # foot at the origin

@@ -104,3 +104,26 @@ def test_pseudo_labels_and_the_size_calibration_see_every_detection(ranged, tmp_
     assert report["kept"] + sum(report["removed"].values()) == len(rows)
     sizes, frames = detected_sizes(model, root / "JPEGImages", scene=scene, progress=False)
     assert frames == 4 and sum(len(v) for v in sizes.values()) == len(rows)
+
+
+def test_the_range_is_measured_from_the_cameras_foot_in_any_world_frame(ranged):
+    """The same image under the same camera written in a world frame whose origin is 200 m off the foot: every box
+    moves with the frame, and the range keeps the same boxes (from the origin, it would keep none or all)."""
+    import cv2
+
+    from centerloc3d.engine.inference import Predictor
+    from centerloc3d.scene import load_scene
+
+    scene, root, model, rows, limit = ranged
+    P = load_scene(scene).camera_model().P
+    shift = np.eye(4)
+    shift[:3, 3] = [150.0, -132.3, 0.0]  # X_old = X_new + t: the foot stands at -t, 200 m from the new origin
+    images = [np.ascontiguousarray(cv2.imread(str(f))[..., ::-1]) for f in sorted((root / "JPEGImages").glob("*.jpg"))]
+    predictor = Predictor.from_checkpoint(model, score_threshold=0.0)
+    near = predictor(images, [P] * len(images))
+    near_shifted = predictor(images, [P @ shift] * len(images))
+    every = Predictor.from_checkpoint(model, score_threshold=0.0, max_distance=False)(images, [P] * len(images))
+    assert 0 < sum(map(len, near)) < sum(map(len, every))
+    for a, b in zip(near, near_shifted):
+        np.testing.assert_allclose(b.score, a.score)
+        np.testing.assert_allclose(b.center3d[:, :2], a.center3d[:, :2] - shift[:2, 3], atol=1e-6)
