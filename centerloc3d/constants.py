@@ -12,6 +12,10 @@
 - :data:`SIZE_ANCHORS`: what a size calibration keeps of a decoded box (``eval.size_anchor``,
   ``--size-anchor``): ``bottom`` (its bottom face's centre; the default) or ``centroid`` (its 2D centroid,
   re-placed at the calibrated height; :mod:`centerloc3d.decode`).
+- :data:`DRAWN_BOXES`: what the annotated pictures of ``predict`` draw of each detection (``--draw``): ``box``
+  (its 3D box projected through the frame's camera: the box its position and size describe; the default),
+  ``vertices`` (the vertex head's eight regressed points, the paper's 2D output and the XML's ``vertex2d``)
+  or ``both`` (the vertices thin and white under the box).
 - :data:`TYPE_COLORS`: the drawing colour of each vehicle type (RGB, 0-255),
   :data:`OTHER_TYPE_COLOR` for any other type: the boxes drawn over images
   (:mod:`centerloc3d.viz`) and the report and top-view plots
@@ -26,7 +30,9 @@ OUTPUT_STRIDE: int = 4
 VEHICLE_STYLES: tuple[str, ...] = ("box", "shaped", "detailed")
 PLACEMENTS: tuple[str, ...] = ("centroid", "base")
 SIZE_ANCHORS: tuple[str, ...] = ("bottom", "centroid")
+DRAWN_BOXES: tuple[str, ...] = ("box", "vertices", "both")
 TYPE_COLORS: dict[str, tuple[int, int, int]] = {"Car": (0, 200, 255), "Truck": (255, 120, 0), "Bus": (60, 220, 60)}
 OTHER_TYPE_COLOR: tuple[int, int, int] = (255, 255, 0)
 
-__all__ = ["CLASS_NAMES", "OUTPUT_STRIDE", "VEHICLE_STYLES", "PLACEMENTS", "SIZE_ANCHORS", "TYPE_COLORS", "OTHER_TYPE_COLOR"]
+__all__ = ["CLASS_NAMES", "OUTPUT_STRIDE", "VEHICLE_STYLES", "PLACEMENTS", "SIZE_ANCHORS", "DRAWN_BOXES",
+           "TYPE_COLORS", "OTHER_TYPE_COLOR"]

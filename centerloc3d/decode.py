@@ -82,6 +82,15 @@ class Detections:
                           vertex2d=self.vertex2d[keep], dims=self.dims[keep], center3d=self.center3d[keep],
                           box3d=self.box3d[keep], class_names=self.class_names)
 
+    def projected_vertices(self, P) -> np.ndarray:
+        """``(N, 8, 2)``: the 8 vertices of each decoded 3D box (``center3d``, ``dims``, yaw 0, the official order)
+        projected through ``P (3, 4)`` (the original image's pixels). ``vertex2d`` is the vertex head's own
+        regression of them (the paper's 2D output), which may stand apart from the box the detection reports."""
+        if not len(self):
+            return np.zeros((0, 8, 2))
+        vertices = box_vertices(self.center3d, self.dims, 0.0, perspective_from_center(self.center3d))
+        return project_points(np.asarray(P, dtype=np.float64), vertices.reshape(-1, 3)).reshape(len(self), 8, 2)
+
 
 def _apply_homography(A: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
     """``A (B, 3, 3)`` applied to ``points (B, M, 2)`` (homogeneous, then dehomogenised)."""

@@ -27,6 +27,10 @@ model:
   fused_channels: 32
   head_channels: 32
   upsample: bilinear
+  # the vertex head regresses offsets from its cell (not the paper's): on the val split AP3D@0.5 0.500 -> 0.527,
+  # AP3D@0.7 0.228 -> 0.307, AP2D@0.7 0.325 -> 0.556 (float32, seed 0); docs/synthetic_to_real.md, "The pictures
+  # draw the box the detection reports"
+  vertex_origin: cell
 loss:
   weights: {size: 1.0}
   class_weights: [1.0, 8.0, 3.0]  # Car, Truck, Bus

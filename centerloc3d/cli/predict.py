@@ -3,6 +3,8 @@ from __future__ import annotations
 
 
 def add_parser(sub) -> None:
+    from ..constants import DRAWN_BOXES
+
     p = sub.add_parser("predict", help="detect vehicles in an image, a folder of images or a video (SVLD-3D XML, "
                                        "annotated frames or video, BEV plot, JSON lines)")
     p.add_argument("input", metavar="INPUT", help="an image (.jpg/.jpeg/.png/.bmp), a folder of images or a video")
@@ -17,6 +19,10 @@ def add_parser(sub) -> None:
     p.add_argument("--stride", type=int, default=1, help="every N-th frame (or image of a folder)")
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
     p.add_argument("--batch", type=int, default=1, help="frames per network call")
+    p.add_argument("--draw", choices=DRAWN_BOXES, default="box",
+                   help="what the annotated pictures draw of each detection: box (its 3D box projected through the "
+                        "frame's camera: the box its x, y and size describe; default), vertices (the vertex head's "
+                        "eight points, the paper's 2D output and the XML's vertex2d) or both")
     p.add_argument("--no-video", action="store_true", help="for a video: write vis/{frame}.jpg instead of annotated.mp4")
     p.add_argument("--device", default=None, help="torch device (default: cuda when present, else cpu)")
     p.add_argument("--brno-json", default=None, metavar="OUT.json",
@@ -121,6 +127,7 @@ def run(args) -> int:
                      progress=not args.quiet, score_threshold=args.score_threshold, K=args.K, device=args.device,
                      brno_json=args.brno_json, runtime=args.runtime, onnx=args.onnx,
                      overlap=not args.sequential, placement=args.placement, raw_sizes=args.raw_sizes,
-                     far_view=args.far_view, size_anchor=args.size_anchor, max_distance=args.max_distance)
+                     far_view=args.far_view, size_anchor=args.size_anchor, max_distance=args.max_distance,
+                     draw=args.draw)
     print(result.summary())
     return 130 if result.interrupted else 0

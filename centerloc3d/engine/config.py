@@ -203,6 +203,11 @@ def load_train_config(path, overrides: dict | None = None) -> TrainConfig:
         raise ConfigError(path, f"model.{unknown[0]}", f"unknown key (known keys: {', '.join(CenterLoc3D.CONFIG_KEYS)})")
     if cfg.eval.placement == "base" and cfg.model.get("base_head") is not True:
         raise ConfigError(path, "eval.placement", "'base' needs the base head: set model.base_head: true")
+    from ..model.heads import VERTEX_ORIGINS
+
+    if cfg.model.get("vertex_origin", "image") not in VERTEX_ORIGINS:
+        raise ConfigError(path, "model.vertex_origin",
+                          f"must be one of {', '.join(VERTEX_ORIGINS)}, got {cfg.model['vertex_origin']!r}")
     from .far_view import FarView
 
     try:

@@ -42,7 +42,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..decode import Detections
-from ..geometry import box_vertices, project_points
 from ..geometry.road_frame import distance_from_foot
 from ..metrics.iou import iou_bev
 
@@ -108,7 +107,7 @@ def with_projected_boxes(det: Detections, P) -> Detections:
     """``det`` with ``vertex2d`` replaced by its 3D boxes projected through ``P (3, 4)`` (original pixels)."""
     out = det.select(np.arange(len(det)))
     if len(det):
-        out.vertex2d = project_points(np.asarray(P, dtype=np.float64), box_vertices(det.center3d, det.dims))
+        out.vertex2d = det.projected_vertices(P)
     return out
 
 

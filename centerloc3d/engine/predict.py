@@ -234,10 +234,27 @@ class FrameCameras:
 
 
 # --------------------------------------------------------------------------- drawing
-def draw_detections(image: np.ndarray, det) -> np.ndarray:
-    """An annotated copy of an RGB image: 3D boxes, type and score, 3D position (x, y) and dimensions."""
+def check_draw(draw: str) -> None:
+    """Refuse a ``draw`` setting that is not one of :data:`~centerloc3d.constants.DRAWN_BOXES`."""
+    from ..constants import DRAWN_BOXES
+
+    if draw not in DRAWN_BOXES:
+        raise ValueError(f"draw must be one of {', '.join(DRAWN_BOXES)}, got {draw!r}")
+
+
+def draw_detections(image: np.ndarray, det, P=None, draw: str = "box") -> np.ndarray:
+    """An annotated copy of an RGB image: 3D boxes, type and score, 3D position (x, y) and dimensions.
+
+    ``draw`` (:data:`~centerloc3d.constants.DRAWN_BOXES`): ``"box"`` draws each detection's 3D box projected
+    through ``P (3, 4)`` (the frame's camera, original pixels; :meth:`~centerloc3d.decode.Detections.projected_vertices`),
+    the box whose position and size the text gives; ``"vertices"`` the vertex head's eight points (``vertex2d``,
+    the paper's 2D output); ``"both"`` the vertices thin and white under the box. ``"box"`` and ``"both"`` need ``P``.
+    """
     from ..viz import draw_box3d, type_color
 
+    check_draw(draw)
+    if draw != "vertices" and P is None:
+        raise ValueError(f"draw={draw!r} projects the 3D boxes: it needs the frame's camera matrix P")
     cv2 = _cv2()
     out = np.ascontiguousarray(image.copy())
     h, w = out.shape[:2]
@@ -245,9 +262,12 @@ def draw_detections(image: np.ndarray, det) -> np.ndarray:
     scale = max(0.35, 0.55 * min(w, h) / 1080)
     font = cv2.FONT_HERSHEY_SIMPLEX
     names = det.names
+    boxes = det.vertex2d if draw == "vertices" else det.projected_vertices(P)
     for i in np.argsort(det.score, kind="stable"):  # highest scores drawn last, on top
         color = type_color(names[i])
-        v = det.vertex2d[i]
+        if draw == "both":
+            draw_box3d(out, det.vertex2d[i], (255, 255, 255), max(1, thick // 2))
+        v = boxes[i]
         draw_box3d(out, v, color, thick, base_point=v[1], centroid=det.centroid2d[i])
         x, y = det.center3d[i, :2]
         l, wd, ht = det.dims[i]
@@ -359,16 +379,17 @@ class JsonlWriter(OutputWriter):
 
 
 class PictureWriter(OutputWriter):
-    """Annotated frames: ``vis/{frame}.jpg``, or with ``video_fps`` one ``annotated.mp4`` (frames resized to the first's size)."""
+    """Annotated frames: ``vis/{frame}.jpg``, or with ``video_fps`` one ``annotated.mp4`` (frames resized to the first's
+    size); ``draw``: what each detection is drawn as (:func:`draw_detections`)."""
 
-    def __init__(self, out: Path, stack: ExitStack, video_fps: float | None = None):
-        self.out, self.stack, self.video_fps = out, stack, video_fps
+    def __init__(self, out: Path, stack: ExitStack, video_fps: float | None = None, draw: str = "box"):
+        self.out, self.stack, self.video_fps, self.draw = out, stack, video_fps, draw
         self.video: _VideoOut | None = None
 
     def frame(self, frame, cam, calib_name, det):
         from ..io.video import write_image_atomic
 
-        picture = draw_detections(frame.image, det)
+        picture = draw_detections(frame.image, det, cam.P, self.draw)
         if self.video_fps is None:
             write_image_atomic(self.out / "vis" / f"{frame.name}.jpg", np.ascontiguousarray(picture[..., ::-1]), jpeg_quality=90)
             return
@@ -549,7 +570,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             score_threshold: float | None = None, K: int | None = None, device=None, brno_json=None,
             runtime: str = "torch", onnx=None, ground=None, select=None, overlap: bool = True,
             placement: str | None = None, raw_sizes: bool = False, far_view=None,
-            size_anchor: str | None = None, max_distance=None) -> PredictResult:
+            size_anchor: str | None = None, max_distance=None, draw: str = "box") -> PredictResult:
     """Run a checkpoint over an image, a folder of images or a video and write the results under ``out_dir``.
 
     Args:
@@ -574,6 +595,9 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
             the main view alone); None: the checkpoint's.
         max_distance: replaces the checkpoint's reporting range ``eval.max_distance`` (m, or False: no limit); None:
             the checkpoint's.
+        draw: what the annotated pictures draw of each detection: ``'box'`` (its 3D box projected through the
+            frame's camera, the default), ``'vertices'`` (the vertex head's points, the XML's ``vertex2d``) or
+            ``'both'`` (:func:`draw_detections`).
         device: torch device (default: CUDA when present, else CPU).
         brno_json: for a video, also write this BrnoCompSpeed system output file
             (:class:`BrnoSystemWriter`: the camera, every detection as its own one-frame car; untracked).
@@ -603,6 +627,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
     _check_positive("stride", stride)
     _check_positive("max_frames", max_frames, allow_none=True)
     _check_positive("K", K, allow_none=True)
+    check_draw(draw)  # before anything is written
     if score_threshold is not None and not 0.0 <= float(score_threshold) <= 1.0:
         raise ValueError(f"score threshold must lie in [0, 1], got {score_threshold}")
     checkpoint = Path(checkpoint)
@@ -649,7 +674,7 @@ def predict(checkpoint, input_path, out_dir, calib=None, scene=None, batch: int 
     try:
         with ExitStack() as stack:
             video_fps = max((source.fps or 25.0) / stride, 1.0) if as_video else None
-            pictures = PictureWriter(out, stack, video_fps)
+            pictures = PictureWriter(out, stack, video_fps, draw)
             # called in this order for every frame: image + XML, JSON lines, annotated picture, top view
             writers = [SvldWriter(out), JsonlWriter(stack, out / "detections.jsonl"), pictures, BevWriter(out / "bev.png")]
             if brno_json is not None:

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry import box_vertices, perspective_from_center, project_points
+from ..geometry import project_points
 
 CHECKS = ("score", "size", "camera", "road", "overlap")
 IGNORED_CHECKS = ("score", "size", "camera", "road")  # removed by these (and scoring >= ignore_threshold): ignored
@@ -118,8 +118,7 @@ class PseudoLabelChecks:
         factors = self.factors_at(det.center3d[:, 0])                                  # (N, 2) low, high
         low, high = low * factors[:, :1], high * factors[:, 1:]
         size_ok = np.all((det.dims >= low) & (det.dims <= high), axis=1)
-        vertices = box_vertices(det.center3d, det.dims, 0.0, perspective_from_center(det.center3d))
-        projected = project_points(P, vertices.reshape(-1, 3)).reshape(n, 8, 2)
+        projected = det.projected_vertices(P)
         diag = np.linalg.norm(det.vertex2d.max(1) - det.vertex2d.min(1), axis=1)
         error = np.linalg.norm(projected - det.vertex2d, axis=2).mean(1) / np.maximum(diag, 1e-9)
         camera_ok = np.isfinite(error) & (error <= self.max_reprojection)

@@ -16,16 +16,37 @@ and SE gates the features it was computed from.)
 
 The heatmap's last bias starts at -2.19 = -log((1 - 0.1) / 0.1) (CenterNet's
 prior: every pixel starts at probability 0.1); the other last biases start at 0.
+
+The vertex head's output is always the 8 vertices' positions in the input,
+normalised to its size (the paper's target). With ``vertex_origin="image"``
+(the paper's) the 1x1 conv regresses those positions themselves, which a
+convolution can only read off its own features; with ``"cell"`` it regresses
+each vertex's offset from the centre of the output cell it sits at, and the
+head adds that cell's position (:func:`cell_positions`), so the same vehicle
+anywhere in the image asks the same output of the convolution (CenterNet's
+keypoint offsets). Targets, losses, decoding and ONNX outputs are the same for both.
 """
 from __future__ import annotations
 
 import torch
 from torch import nn
 
-__all__ = ["SqueezeExcitation", "RegressionHead", "HeatmapHead", "CenterLoc3DHeads", "HEATMAP_PRIOR_BIAS"]
+__all__ = ["SqueezeExcitation", "RegressionHead", "HeatmapHead", "CenterLoc3DHeads", "HEATMAP_PRIOR_BIAS",
+           "VERTEX_ORIGINS", "cell_positions"]
 
 HEATMAP_PRIOR_BIAS = -2.19
 HEATMAP_EPS = 1e-4
+VERTEX_ORIGINS = ("image", "cell")
+
+
+def cell_positions(like: torch.Tensor) -> torch.Tensor:
+    """``(1, 16, h, w)``: the centre of each output cell of ``like (B, C, h, w)`` as 8 repeated ``(u, v)`` pairs,
+    normalised to the input's size (``u = (x + 0.5) / w``, ``v = (y + 0.5) / h``), in ``like``'s dtype and device."""
+    h, w = like.shape[-2:]
+    u = (torch.arange(w, dtype=like.dtype, device=like.device) + 0.5) / w
+    v = (torch.arange(h, dtype=like.dtype, device=like.device) + 0.5) / h
+    uv = torch.stack([u[None, :].expand(h, w), v[:, None].expand(h, w)])        # (2, h, w)
+    return uv.repeat(8, 1, 1)[None]
 
 
 class SqueezeExcitation(nn.Module):
@@ -91,10 +112,18 @@ class CenterLoc3DHeads(nn.Module):
     (l, w, h) in metres; base: the projection of the bottom face's centre minus
     the centroid, in output pixels (a box placed by it on the road, z = 0, does
     not move along the road with an error of the height head).
+
+    ``vertex_origin``: ``"image"`` (the paper's: the vertex conv regresses the
+    positions) or ``"cell"`` (it regresses offsets from each cell's centre, which
+    the head adds: :func:`cell_positions`); the output means the same either way.
     """
 
-    def __init__(self, in_channels: int = 64, num_classes: int = 3, head_channels: int = 64, base_head: bool = False):
+    def __init__(self, in_channels: int = 64, num_classes: int = 3, head_channels: int = 64, base_head: bool = False,
+                 vertex_origin: str = "image"):
         super().__init__()
+        if vertex_origin not in VERTEX_ORIGINS:
+            raise ValueError(f"vertex_origin must be one of {', '.join(VERTEX_ORIGINS)}, got {vertex_origin!r}")
+        self.vertex_origin = vertex_origin
         self.heatmap = HeatmapHead(in_channels, num_classes, head_channels)
         self.offset = RegressionHead(in_channels, 2, head_channels)
         self.vertex = RegressionHead(in_channels, 16, head_channels)
@@ -102,7 +131,10 @@ class CenterLoc3DHeads(nn.Module):
         self.base = RegressionHead(in_channels, 2, head_channels) if base_head else None
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        out = {"heatmap": self.heatmap(x), "offset": self.offset(x), "vertex": self.vertex(x), "size": self.size(x)}
+        vertex = self.vertex(x)
+        if self.vertex_origin == "cell":
+            vertex = vertex + cell_positions(vertex)
+        out = {"heatmap": self.heatmap(x), "offset": self.offset(x), "vertex": vertex, "size": self.size(x)}
         if self.base is not None:
             out["base"] = self.base(x)
         return out

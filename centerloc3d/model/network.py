@@ -45,6 +45,9 @@ class CenterLoc3D(nn.Module):
             :mod:`centerloc3d.model.fusion`.
         base_head: add the ``base`` head (not the paper's): where the bottom face's centre projects, relative to
             the centroid (:class:`~centerloc3d.model.heads.CenterLoc3DHeads`), for ``eval.placement: base``.
+        vertex_origin: ``"image"`` (the paper's: the vertex head regresses positions in the input) or ``"cell"``
+            (offsets from each output cell's centre, which the head adds; the same output); see
+            :mod:`centerloc3d.model.heads`.
 
     Submodules ``backbone``, ``fpn``, ``fusion``, ``heads`` can be run on their own
     (``neck`` = ``fusion(fpn(*c))``) e.g. for timing.
@@ -53,7 +56,7 @@ class CenterLoc3D(nn.Module):
     def __init__(self, *, num_classes: int = 3, backbone: str = "resnet50",
                  fusion_weights=PAPER_FUSION_WEIGHTS, learnable_fusion: bool = False,
                  fpn_channels: int = 256, head_channels: int = 64, fused_channels: int = 64,
-                 upsample: str = "deconv", base_head: bool = False):
+                 upsample: str = "deconv", base_head: bool = False, vertex_origin: str = "image"):
         super().__init__()
         for name, value in (("num_classes", num_classes), ("fpn_channels", fpn_channels),
                             ("head_channels", head_channels), ("fused_channels", fused_channels)):
@@ -66,11 +69,12 @@ class CenterLoc3D(nn.Module):
         self.fusion = ScaleFusion(fpn_channels, fused_channels, fusion_weights, learnable_fusion, upsample)
         if not isinstance(base_head, bool):
             raise ValueError(f"base_head must be true or false, got {base_head!r}")
-        self.heads = CenterLoc3DHeads(fused_channels, num_classes, head_channels, base_head)
+        self.heads = CenterLoc3DHeads(fused_channels, num_classes, head_channels, base_head, vertex_origin)
 
     #: keys :meth:`from_config` accepts besides the constructor's (``pretrained``: path or None)
     CONFIG_KEYS = ("num_classes", "backbone", "fusion_weights", "learnable_fusion", "fpn_channels",
-                   "head_channels", "fused_channels", "upsample", "base_head", "pretrained")
+                   "head_channels", "fused_channels", "upsample", "base_head", "vertex_origin",
+                   "pretrained")
 
     @classmethod
     def from_config(cls, cfg: dict | None) -> "CenterLoc3D":
