@@ -25,6 +25,9 @@ each vertex's offset from the centre of the output cell it sits at, and the
 head adds that cell's position (:func:`cell_positions`), so the same vehicle
 anywhere in the image asks the same output of the convolution (CenterNet's
 keypoint offsets). Targets, losses, decoding and ONNX outputs are the same for both.
+The cell head adds in float32 at least: under bfloat16 autocast its convolution's
+small offsets keep bfloat16's relative precision (an absolute position near 1 in
+bfloat16 is only good to 1/256 of the input, 2.5 px at 640 px).
 """
 from __future__ import annotations
 
@@ -132,7 +135,8 @@ class CenterLoc3DHeads(nn.Module):
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         vertex = self.vertex(x)
-        if self.vertex_origin == "cell":
+        if self.vertex_origin == "cell":  # the sum in float32 at least: under bfloat16 autocast the offsets keep
+            vertex = vertex.to(torch.promote_types(vertex.dtype, torch.float32))  # their precision, not the sum's
             vertex = vertex + cell_positions(vertex)
         out = {"heatmap": self.heatmap(x), "offset": self.offset(x), "vertex": vertex, "size": self.size(x)}
         if self.base is not None:

@@ -57,3 +57,17 @@ def test_bad_origins_are_refused_naming_the_setting():
     with pytest.raises(ValueError, match="vertex_origin must be one of image, cell"):
         CenterLoc3D(backbone="resnet18", vertex_origin="pixel")
     assert CenterLoc3D.from_config({"backbone": "resnet18", "vertex_origin": "cell"}).heads.vertex_origin == "cell"
+
+
+def test_under_bfloat16_autocast_the_cell_head_adds_in_float32():
+    """The convolution runs in bfloat16, the cell positions are added in float32: the output is the float32 sum,
+    finer than bfloat16 can hold a position near 1 (steps of 1/256 there)."""
+    heads = _heads("cell")
+    x = torch.randn(1, 8, 6, 10)
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        raw = heads.vertex(x)
+        out = heads(x)["vertex"]
+    assert raw.dtype == torch.bfloat16 and out.dtype == torch.float32
+    assert torch.equal(out, raw.float() + cell_positions(raw.float()))
+    rounded = out.to(torch.bfloat16).float()
+    assert (out - rounded).abs().max() > 1e-3  # what a bfloat16 sum would have lost
