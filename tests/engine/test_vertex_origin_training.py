@@ -13,8 +13,8 @@ def test_a_config_with_a_bad_origin_names_the_file_and_the_key(make_config):
 
 
 def test_a_cell_origin_checkpoint_predicts_with_its_own_head(make_config, tmp_path):
-    """Trained with ``vertex_origin: cell``, the checkpoint's Predictor rebuilds the cell head, and its decoded
-    vertices are the network's outputs read at the peaks (the same as decoding the model's own forward)."""
+    """Trained with ``vertex_origin: cell``, the checkpoint carries the setting: its Predictor rebuilds the cell head
+    and decodes finite vertices, and its ONNX export gives the torch vertex map (cell positions included)."""
     from centerloc3d.engine.inference import Predictor
     from centerloc3d.engine.train import train
 
