@@ -106,8 +106,7 @@ class FarView:
 def with_projected_boxes(det: Detections, P) -> Detections:
     """``det`` with ``vertex2d`` replaced by its 3D boxes projected through ``P (3, 4)`` (original pixels)."""
     out = det.select(np.arange(len(det)))
-    if len(det):
-        out.vertex2d = det.projected_vertices(P)
+    out.vertex2d = det.projected_vertices(P)  # (0, 8, 2) when there are none
     return out
 
 

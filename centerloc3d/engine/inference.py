@@ -17,9 +17,9 @@ from ..data.dataset import normalize_image
 from ..data.sample import Sample
 from ..data.transforms import crop_box, to_input_size
 from ..decode import Detections, decode, size_scale_matrix
+from ..geometry.road_frame import distance_from_foot
 from ..model import CenterLoc3D
 from .checkpoint import load_checkpoint
-from ..geometry.road_frame import distance_from_foot
 from .far_view import FarView, merge_views
 
 
