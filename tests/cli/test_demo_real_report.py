@@ -54,6 +54,10 @@ def test_the_lifted_hand_boxes_as_detections_are_all_found_and_a_box_on_empty_ro
     # above the threshold only: at 0.95 nothing is found and nothing is a false positive
     high = demo_real.real_2d_report(tmp_path, threshold=0.95)
     assert (high["found"], high["false_positives"], high["found_3d"]) == (0, 0, 0)
+    # the issue's rule per frame: every vehicle found in 3D and at most the one box on empty road: met in all four;
+    # with nothing found, in none (each frame has vehicles within 120 m)
+    assert all(demo_real.meets_target(f) for f in report["frames"].values()) and len(report["frames"]) == 4
+    assert not any(demo_real.meets_target(f) for f in high["frames"].values())
 
 
 def test_the_official_car_sizes_per_carriageway_are_the_means_of_the_excerpts_labels(demo_real):
@@ -186,3 +190,19 @@ def test_a_box_found_in_2d_but_misplaced_along_the_road_counts_as_a_3d_false_pos
     assert (report["found"], report["false_positives"], report["misplaced_3d"]) == (len(dets), 0, 1)
     assert report["found_within"] == report["vehicles_within"] == within and report["found_3d"] == within - 1
     assert report["frames"][frame]["misplaced_3d"] == 1
+    # 005826 holds 5 vehicles within 120 m: 4 of 5 found in 3D is under the issue's 5 of 6, one false positive is not
+    assert within == 5 and not demo_real.meets_target(report["frames"][frame])
+
+
+def test_the_issues_rule_on_a_frame_by_hand(demo_real):
+    def frame(found_3d, within, on_nothing, misplaced):
+        return {"found_3d": found_3d, "vehicles_within": within, "false_positives": on_nothing, "misplaced_3d": misplaced}
+
+    assert demo_real.meets_target(frame(5, 6, 0, 1))      # the target exactly: 5 of 6, one misplaced box
+    assert not demo_real.meets_target(frame(4, 6, 0, 0))  # 0.67 < 5/6
+    assert not demo_real.meets_target(frame(6, 6, 1, 1))  # two false positives
+    assert demo_real.meets_target(frame(10, 12, 1, 0))    # 10 of 12 is 5/6 too
+    assert not demo_real.meets_target(frame(8, 10, 0, 0))  # 0.8
+    assert demo_real.meets_target(frame(0, 0, 1, 0)) and not demo_real.meets_target(frame(0, 0, 1, 1))
+    assert demo_real.meets_target(frame(4, 6, 0, 0), share=0.6) and not demo_real.meets_target(
+        frame(6, 6, 0, 1), max_false_positives=0)
