@@ -322,7 +322,7 @@ def meets_target(frame: dict, share: float = TARGET_SHARE, max_false_positives: 
     """Issue 12's rule on one frame of :func:`real_2d_report` (``frames[name]``): at least ``share`` of its vehicles
     within the report's range found at 3D IoU 0.5 (``found_3d / vehicles_within``; the fit-scale proxy) and at most
     ``max_false_positives`` detections that a count in 3D would call false positives (``false_positives`` on nothing
-    + ``misplaced_3d``). A frame with no vehicle within range meets it when it has no such detection."""
+    + ``misplaced_3d``). A frame with no vehicle within range meets it on the false positives alone."""
     share_found = frame["found_3d"] / frame["vehicles_within"] if frame["vehicles_within"] else 1.0
     return share_found >= share - 1e-12 and frame["false_positives"] + frame["misplaced_3d"] <= max_false_positives
 
