@@ -21,6 +21,7 @@ import json
 import os
 import sys
 import time
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,7 @@ PSEUDO_THRESHOLD = 0.3  # least score of a pseudo-label (confident detections on
 PSEUDO_WEIGHT = 0.25  # share of the round-1 training draws that are pseudo-labelled real frames
 # issue 12's target, on one fully labelled real frame: at least 5 of its 6 cars within 120 m found at 3D IoU 0.5,
 # at most 1 false positive; the report applies it to each hand-boxed frame against the fit-scale proxy
-TARGET_SHARE = 5 / 6
+TARGET_SHARE = Fraction(5, 6)
 TARGET_MAX_FALSE_POSITIVES = 1
 
 
@@ -320,11 +321,13 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
 
 def meets_target(frame: dict, share: float = TARGET_SHARE, max_false_positives: int = TARGET_MAX_FALSE_POSITIVES) -> bool:
     """Issue 12's rule on one frame of :func:`real_2d_report` (``frames[name]``): at least ``share`` of its vehicles
-    within the report's range found at 3D IoU 0.5 (``found_3d / vehicles_within``; the fit-scale proxy) and at most
-    ``max_false_positives`` detections that a count in 3D would call false positives (``false_positives`` on nothing
-    + ``misplaced_3d``). A frame with no vehicle within range meets it on the false positives alone."""
-    share_found = frame["found_3d"] / frame["vehicles_within"] if frame["vehicles_within"] else 1.0
-    return share_found >= share - 1e-12 and frame["false_positives"] + frame["misplaced_3d"] <= max_false_positives
+    within the report's range found at 3D IoU 0.5 (``found_3d / vehicles_within``, exactly: 4 of 5 is under 5/6; the
+    fit-scale proxy) and at most ``max_false_positives`` detections that a count in 3D would call false positives:
+    those on nothing (the frame's ``false_positives``) plus ``misplaced_3d`` (found a vehicle in 2D, at any distance,
+    at 3D IoU < 0.5). A frame with no vehicle within range meets it on the false positives alone."""
+    within = frame["vehicles_within"]
+    share_found = Fraction(frame["found_3d"], within) if within else Fraction(1)
+    return share_found >= share and frame["false_positives"] + frame["misplaced_3d"] <= max_false_positives
 
 
 def best_overlaps(gt_root: Path, predictions: Path, threshold: float, along: float = 120.0):
@@ -407,7 +410,7 @@ def print_real_2d(boxes: dict) -> None:
               f"{boxes['within_official_like']} vehicles within {boxes['within']:.0f} m at 3D IoU >= 0.5")
     if "found_within" in boxes:
         met = {k[-6:]: meets_target(v) for k, v in boxes["frames"].items()}
-        print(f"   the issue's rule on each frame (>= {TARGET_SHARE:.3f} of its vehicles within {boxes['within']:.0f} m "
+        print(f"   the issue's rule on each frame (>= {TARGET_SHARE} of its vehicles within {boxes['within']:.0f} m "
               f"at 3D IoU >= 0.5 against the fit-scale proxy, <= {TARGET_MAX_FALSE_POSITIVES} detection(s) a 3D count "
               f"would call false positives): met on {sum(met.values())} of {len(met)} frames; " + ", ".join(
                   f"{k} {'met' if ok else 'not met'}" for k, ok in met.items()))

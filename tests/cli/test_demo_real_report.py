@@ -21,7 +21,8 @@ def _write(folder: Path, frame: str, objects) -> None:
                                 objects=objects), folder / "Annotations" / f"{frame}.xml")
 
 
-def test_the_lifted_hand_boxes_as_detections_are_all_found_and_a_box_on_empty_road_is_a_false_positive(tmp_path, demo_real):
+def test_the_lifted_hand_boxes_as_detections_are_all_found_and_a_box_on_empty_road_is_a_false_positive(tmp_path, demo_real,
+                                                                                                    capsys):
     camera = read_calibration(demo_real.official_calibration(), (1920, 1080))
     boxes = read_hand_boxes(demo_real.BOXES_2D)
     (tmp_path / "Annotations").mkdir()
@@ -58,6 +59,11 @@ def test_the_lifted_hand_boxes_as_detections_are_all_found_and_a_box_on_empty_ro
     # with nothing found, in none (each frame has vehicles within 120 m)
     assert all(demo_real.meets_target(f) for f in report["frames"].values()) and len(report["frames"]) == 4
     assert not any(demo_real.meets_target(f) for f in high["frames"].values())
+    demo_real.print_real_2d(report)
+    demo_real.print_real_2d(high)
+    rule = [line for line in capsys.readouterr().out.splitlines() if "the issue's rule" in line]
+    assert len(rule) == 2 and ">= 5/6 of its vehicles" in rule[0]
+    assert "met on 4 of 4 frames" in rule[0] and "met on 0 of 4 frames" in rule[1] and "005826 not met" in rule[1]
 
 
 def test_the_official_car_sizes_per_carriageway_are_the_means_of_the_excerpts_labels(demo_real):
@@ -190,7 +196,7 @@ def test_a_box_found_in_2d_but_misplaced_along_the_road_counts_as_a_3d_false_pos
     assert (report["found"], report["false_positives"], report["misplaced_3d"]) == (len(dets), 0, 1)
     assert report["found_within"] == report["vehicles_within"] == within and report["found_3d"] == within - 1
     assert report["frames"][frame]["misplaced_3d"] == 1
-    # 005826 holds 5 vehicles within 120 m: 4 of 5 found in 3D is under the 5 of 6, one false positive is not
+    # 005826 holds 5 vehicles within 120 m: 4 of 5 found in 3D is under the 5/6 (one false positive is allowed)
     assert within == 5 and not demo_real.meets_target(report["frames"][frame])
 
 
