@@ -319,7 +319,8 @@ def real_2d_report(predictions: Path, iou: float = 0.5, threshold: float = PREDI
     return out
 
 
-def meets_target(frame: dict, share: float = TARGET_SHARE, max_false_positives: int = TARGET_MAX_FALSE_POSITIVES) -> bool:
+def meets_target(frame: dict, share: Fraction | float = TARGET_SHARE,
+                 max_false_positives: int = TARGET_MAX_FALSE_POSITIVES) -> bool:
     """Issue 12's rule on one frame of :func:`real_2d_report` (``frames[name]``): at least ``share`` of its vehicles
     within the report's range found at 3D IoU 0.5 (``found_3d / vehicles_within``, exactly: 4 of 5 is under 5/6; the
     fit-scale proxy) and at most ``max_false_positives`` detections that a count in 3D would call false positives:
