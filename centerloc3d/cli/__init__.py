@@ -5,10 +5,12 @@ import argparse
 import pickle
 import sys
 
-from . import annotate, brno, calib, calibrate_sizes, data, evaluate, export, info, predict, pseudo_label, train
+from . import (annotate, brno, calib, calibrate_sizes, data, ensemble, evaluate, export, info, predict, pseudo_label,
+               train)
 
 GROUPS = {"calib": calib, "brno": brno, "train": train, "eval": evaluate, "predict": predict, "data": data, "info": info,
-          "export": export, "annotate": annotate, "pseudo-label": pseudo_label, "calibrate-sizes": calibrate_sizes}
+          "export": export, "annotate": annotate, "pseudo-label": pseudo_label, "calibrate-sizes": calibrate_sizes,
+          "ensemble": ensemble}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -13,6 +13,15 @@ import torch
 
 from ..io.files import atomic_path
 
+#: the key of an ensemble checkpoint (``centerloc3d ensemble``: the members' weights under ``model`` as
+#: ``members.<i>.<name>``; this key says how many and where they came from; :mod:`centerloc3d.engine.ensemble`)
+ENSEMBLE_KEY = "ensemble"
+
+
+def is_ensemble(state: dict) -> bool:
+    """Whether a loaded checkpoint is an ensemble of several trained networks."""
+    return ENSEMBLE_KEY in state
+
 
 def rng_state() -> dict:
     """The global random states of Python, NumPy and torch."""

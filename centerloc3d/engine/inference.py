@@ -19,7 +19,8 @@ from ..data.transforms import crop_box, to_input_size
 from ..decode import Detections, decode, size_scale_matrix
 from ..geometry.road_frame import distance_from_foot
 from ..model import CenterLoc3D
-from .checkpoint import load_checkpoint
+from ..model.ensemble import CenterLoc3DEnsemble
+from .checkpoint import ENSEMBLE_KEY, is_ensemble, load_checkpoint
 from .far_view import FarView, merge_views
 
 
@@ -31,10 +32,15 @@ def training_state(checkpoint) -> dict:
     return state
 
 
-def model_from_state(state: dict, device: str | torch.device = "cpu") -> CenterLoc3D:
-    """The network of a :func:`training_state`, in eval mode on ``device``."""
+def model_from_state(state: dict, device: str | torch.device = "cpu") -> CenterLoc3D | CenterLoc3DEnsemble:
+    """The network of a :func:`training_state`, in eval mode on ``device`` (an ensemble checkpoint's:
+    a :class:`~centerloc3d.model.ensemble.CenterLoc3DEnsemble` of its members)."""
     model_cfg = {k: v for k, v in state["config"].get("model", {}).items() if k != "pretrained"}
-    model = CenterLoc3D.from_config(model_cfg)
+    if is_ensemble(state):
+        model = CenterLoc3DEnsemble([CenterLoc3D.from_config(model_cfg)
+                                     for _ in range(int(state[ENSEMBLE_KEY]["members"]))])
+    else:
+        model = CenterLoc3D.from_config(model_cfg)
     model.load_state_dict(state["model"])
     return model.to(device).eval()
 

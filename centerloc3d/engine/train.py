@@ -43,7 +43,8 @@ from tqdm import tqdm
 from ..data.dataset import Source, SVLD3DDataset, collate
 from ..losses import CenterLoc3DLoss
 from ..model import CenterLoc3D, freeze_backbone
-from .checkpoint import load_checkpoint, model_state, rng_state, save_checkpoint, set_rng_state
+from .checkpoint import (ENSEMBLE_KEY, is_ensemble, load_checkpoint, model_state, rng_state, save_checkpoint,
+                         set_rng_state)
 from .config import TrainConfig
 from .precision import describe as describe_precision
 from .precision import training_precision
@@ -235,6 +236,9 @@ class Trainer:
     def load_weights(self, path) -> None:
         """Initialise the model from a checkpoint (``--init-from``: fine-tuning)."""
         state = load_checkpoint(path)
+        if is_ensemble(state):
+            raise ValueError(f"{path}: an ensemble of {state[ENSEMBLE_KEY]['members']} networks cannot be fine-tuned "
+                             f"as one; fine-tune its members (its 'ensemble' record lists them) and build it again")
         weights = state.get("model", state)
         try:
             self.model.load_state_dict(weights)
