@@ -145,6 +145,9 @@ def headline(title: str, metrics_file: Path) -> dict:
         f"{name} {c['AP3D@0.5']['11point']:.3f} ({c['n_gt']} vehicles)" for name, c in overall["classes"].items()))
     print(f"   AP3D@0.7  {m['AP3D@0.7']['11point']:.3f} (11-point)  {m['AP3D@0.7']['all']:.3f} (all-point)")
     print(f"   AP2D@0.5  {m['AP2D@0.5']['11point']:.3f} (11-point)  {m['AP2D@0.5']['all']:.3f} (all-point)")
+    if m["P_loc"] is None:  # nothing matched (an untrained model): no localisation to measure
+        print(f"   P_loc, P_dim: no detection matched a vehicle   target P_loc >= {TARGETS['P_loc']}")
+        return m
     print(f"   P_loc     {m['P_loc']:.4f}  (E_loc {m['E_loc']:.3f} m)   target >= {TARGETS['P_loc']}")
     print(f"   P_dim     {m['P_dim']:.4f}  (E_dim {m['E_dim']:.3f} m)")
     return m

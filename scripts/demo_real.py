@@ -13,6 +13,13 @@
 7. Predictions on every real frame of the camera in ../shared/reference (annotated images and BEV), the
    metrics on the labelled real frame (one labelled car: recall and localisation only) beside the same
    metrics on the held-out synthetic frames, for round 0, round 1 and round 1 with its sizes calibrated.
+
+``--draws N`` (N > 1; a bigger budget than the CPU demo's: about N times the training) trains N draws of the same
+recipe (seeds seed, seed + 1, ...): round 0 of each (draw 0's in train_synthetic/, the others' in
+train_synthetic_draw<i>/), the pseudo-labels from the ensemble of the N round-0 models
+(``centerloc3d ensemble``, train_synthetic_ensemble/best.pt; into pseudo_ensemble/), round 1 of each from its own
+round 0 (train_draw<i>/), and the final model runs/demo-real/train/best.pt is the ensemble of the N round-1 models
+(their head maps averaged), its sizes calibrated as one model's.
 """
 from __future__ import annotations
 
@@ -141,6 +148,24 @@ def train_config(round_name: str, pseudo: Path | None, cpu_bf16: str | None = No
     path = OUT / f"demo_real_{round_name}.yaml"
     path.write_text(f"# {CONFIG.relative_to(ROOT)}, {round_name}\n" + yaml.safe_dump(data, sort_keys=False))
     return path
+
+
+def draw_override(override: dict | None, draw: int) -> dict | None:
+    """The ``--override`` of draw ``draw`` of ``--draws``: draw 0 the given one, draw i its seed + i."""
+    if draw == 0:
+        return override
+    from centerloc3d.config_schema import load_yaml
+    from centerloc3d.engine.config import merge_config
+
+    seed = int(merge_config(load_yaml(CONFIG), override or {}).get("seed", 0))
+    return merge_config(override or {}, {"seed": seed + draw})
+
+
+def ensemble(bindir: Path, members: list[Path], folder: Path) -> Path:
+    """``folder/best.pt``, the ensemble of ``members`` (``centerloc3d ensemble``: their head maps averaged)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    sh(bindir / "centerloc3d", "ensemble", *members, "--out", folder / "best.pt")
+    return folder / "best.pt"
 
 
 def side_by_side(top: Path, bottom: Path, out: Path, width: int = 960) -> None:
@@ -477,6 +502,10 @@ def main(argv=None) -> int:
     ap.add_argument("--pseudo-option", action="append", default=[], metavar="ARG",
                     help="one more argument of 'centerloc3d pseudo-label' (repeatable; ablations), e.g. "
                          "--pseudo-option=--no-ignore-regions --pseudo-option=--no-scene-sizes")
+    ap.add_argument("--draws", type=int, default=1, metavar="N",
+                    help="train N draws of the recipe (seeds seed ... seed + N - 1) and make the final model their "
+                         "ensemble, the pseudo-labels their round-0 ensemble's (default 1: one model, the CPU budget's; "
+                         "N > 1 costs about N times the training)")
     ap.add_argument("--report", metavar="PREDICTIONS", default=None,
                     help="only print the hand-drawn-box report of a predictions folder (centerloc3d predict --out) of "
                          "the real frames, at the demo's score threshold, and exit")
@@ -496,6 +525,15 @@ def main(argv=None) -> int:
         print_real_2d(real_2d_report(Path(args.report), threshold=args.threshold))
         return 0
     OUT = Path(args.out).resolve()
+    if args.draws < 1:
+        print(f"--draws must be at least 1, got {args.draws}", file=sys.stderr)
+        return 2
+    if args.draws > 1 and (args.lift_frames or args.no_pseudo):
+        print("--draws N > 1 runs the pseudo-label recipe: drop --lift-frames / --no-pseudo", file=sys.stderr)
+        return 2
+    if args.draws > 1 and (OUT / "train" / "last.pt").exists():
+        print(f"{OUT / 'train'}: holds a one-draw run's round 1; give --draws {args.draws} another --out", file=sys.stderr)
+        return 2
     OUT.mkdir(parents=True, exist_ok=True)
     if not REAL.is_dir() or labelled_real_root() is None:
         print(f"demo-real needs the real reference frames under {REAL}", file=sys.stderr)
@@ -517,11 +555,16 @@ def main(argv=None) -> int:
                  OUT / "synthetic_vs_real.jpg")
     print(f"   a synthetic frame over a real one: {OUT / 'synthetic_vs_real.jpg'}")
     t_gen = time.time()
-    print("== 4. round 0: training on the synthetic frames", flush=True)
-    round0 = OUT / "train_synthetic"
-    resume = ["--resume"] if (round0 / "last.pt").exists() else []
-    sh(bindir / "centerloc3d", "train", "--config", train_config("round0", None, args.cpu_bf16, args.override), "--out", round0, *resume)
-    best = round0 / "best.pt"
+    print("== 4. round 0: training on the synthetic frames" + (f" ({args.draws} draws)" if args.draws > 1 else ""),
+          flush=True)
+    round0_members = []
+    for i in range(args.draws):
+        round0 = OUT / ("train_synthetic" if i == 0 else f"train_synthetic_draw{i}")
+        resume = ["--resume"] if (round0 / "last.pt").exists() else []
+        config = train_config("round0" if i == 0 else f"round0_draw{i}", None, args.cpu_bf16, draw_override(args.override, i))
+        sh(bindir / "centerloc3d", "train", "--config", config, "--out", round0, *resume)
+        round0_members.append(round0 / "best.pt")
+    best = round0_members[0] if args.draws == 1 else ensemble(bindir, round0_members, OUT / "train_synthetic_ensemble")
     t_train = time.time()
     calib = official_calibration()
     if args.lift_frames:
@@ -537,15 +580,26 @@ def main(argv=None) -> int:
     elif not args.no_pseudo:
         print("== 5. pseudo-labels on the unlabelled real frames, then round 1 (synthetic + pseudo-labelled real)",
               flush=True)
+        real_source = OUT / ("pseudo" if args.draws == 1 else "pseudo_ensemble")
         sh(bindir / "centerloc3d", "pseudo-label", "--checkpoint", best, "--calib", calib, unlabelled_input(),
-           "--out", OUT / "pseudo", "--score-threshold", PSEUDO_THRESHOLD, "--road-scene", scene, *args.pseudo_option)
-        real_source, round1_name = OUT / "pseudo", "round 1 (+ pseudo-labels)"
+           "--out", real_source, "--score-threshold", PSEUDO_THRESHOLD, "--road-scene", scene, *args.pseudo_option)
+        round1_name = "round 1 (+ pseudo-labels)"
     if args.lift_frames or not args.no_pseudo:
-        round1 = OUT / "train"
-        resume = ["--resume"] if (round1 / "last.pt").exists() else []
-        sh(bindir / "centerloc3d", "train", "--config", train_config("round1", real_source, args.cpu_bf16, args.override),
-           "--out", round1, "--init-from", best, *resume)
-        rounds = {"round0": ("round 0 (synthetic only)", best), "round1": (round1_name, round1 / "best.pt")}
+        round1_members = []
+        for i, init in enumerate(round0_members):
+            round1 = OUT / ("train" if args.draws == 1 else f"train_draw{i}")
+            resume = ["--resume"] if (round1 / "last.pt").exists() else []
+            config = train_config("round1" if args.draws == 1 else f"round1_draw{i}", real_source, args.cpu_bf16,
+                                  draw_override(args.override, i))
+            sh(bindir / "centerloc3d", "train", "--config", config, "--out", round1, "--init-from", init, *resume)
+            round1_members.append(round1 / "best.pt")
+        final = round1_members[0] if args.draws == 1 else ensemble(bindir, round1_members, OUT / "train")
+        if args.draws > 1:
+            round1_name = f"{round1_name}, ensemble of {args.draws} draws"
+            rounds = {"round0": (f"round 0 (synthetic only), ensemble of {args.draws} draws", best)}
+        else:
+            rounds = {"round0": ("round 0 (synthetic only)", best)}
+        rounds["round1"] = (round1_name, final)
     else:
         rounds = {"round0": ("round 0 (synthetic only)", best)}
     flags = {tag: ["--raw-sizes"] for tag in rounds}  # each round with the network's own sizes

@@ -212,3 +212,24 @@ def test_the_issues_rule_on_a_frame_by_hand(demo_real):
     assert demo_real.meets_target(frame(0, 0, 1, 0)) and not demo_real.meets_target(frame(0, 0, 1, 1))
     assert demo_real.meets_target(frame(4, 6, 0, 0), share=0.6) and not demo_real.meets_target(
         frame(6, 6, 0, 1), max_false_positives=0)
+
+
+def test_each_draw_trains_with_the_next_seed(demo_real):
+    assert demo_real.draw_override(None, 0) is None
+    assert demo_real.draw_override(None, 2) == {"seed": 2}  # configs/demo_real.yaml's seed is 0
+    given = {"seed": 5, "schedule": {"epochs": 3}}
+    assert demo_real.draw_override(given, 0) is given
+    assert demo_real.draw_override(given, 1) == {"seed": 6, "schedule": {"epochs": 3}}
+    assert given == {"seed": 5, "schedule": {"epochs": 3}}  # unchanged
+
+
+@pytest.mark.parametrize("args, message", [(["--draws", "0"], "--draws must be at least 1"),
+                                           (["--draws", "2", "--no-pseudo"], "runs the pseudo-label recipe"),
+                                           (["--draws", "3"], "holds a one-draw run's round 1")])
+def test_draws_that_cannot_run_are_refused_before_any_work(demo_real, tmp_path, capsys, monkeypatch, args, message):
+    monkeypatch.setattr(demo_real, "OUT", demo_real.OUT)  # main() sets the module's OUT: put it back afterwards
+    (tmp_path / "train").mkdir()
+    (tmp_path / "train" / "last.pt").write_bytes(b"")  # a one-draw run's round 1 in the way of an ensemble
+    assert demo_real.main(["--out", str(tmp_path), *args]) == 2
+    assert message in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["train"]  # nothing generated or trained
