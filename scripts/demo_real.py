@@ -594,12 +594,8 @@ def main(argv=None) -> int:
             sh(bindir / "centerloc3d", "train", "--config", config, "--out", round1, "--init-from", init, *resume)
             round1_members.append(round1 / "best.pt")
         final = round1_members[0] if args.draws == 1 else ensemble(bindir, round1_members, OUT / "train")
-        if args.draws > 1:
-            round1_name = f"{round1_name}, ensemble of {args.draws} draws"
-            rounds = {"round0": (f"round 0 (synthetic only), ensemble of {args.draws} draws", best)}
-        else:
-            rounds = {"round0": ("round 0 (synthetic only)", best)}
-        rounds["round1"] = (round1_name, final)
+        of_draws = "" if args.draws == 1 else f", ensemble of {args.draws} draws"
+        rounds = {"round0": (f"round 0 (synthetic only){of_draws}", best), "round1": (f"{round1_name}{of_draws}", final)}
     else:
         rounds = {"round0": ("round 0 (synthetic only)", best)}
     flags = {tag: ["--raw-sizes"] for tag in rounds}  # each round with the network's own sizes
