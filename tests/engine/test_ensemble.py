@@ -82,6 +82,7 @@ def cli(*args):
 
 
 def test_cli_ensemble_then_eval_predict_and_export(pair):
+    pytest.importorskip("onnxruntime")
     out = pair.tmp / "cli_ab.pt"
     r = cli("ensemble", pair.a, pair.b, "--out", out)
     assert r.returncode == 0, r.stderr
@@ -96,7 +97,6 @@ def test_cli_ensemble_then_eval_predict_and_export(pair):
     onnx = pair.tmp / "ab.onnx"
     r = cli("export", "--checkpoint", out, "--out", onnx)
     assert r.returncode == 0, r.stderr
-    pytest.importorskip("onnxruntime")
     from centerloc3d.engine.onnx_export import OnnxRuntimeRunner
 
     ensemble, _ = load_model(out)
