@@ -29,6 +29,7 @@ from .inference import input_settings, training_state
 
 __all__ = ["mean_size_scale", "write_ensemble"]
 
+
 def mean_size_scale(scales, class_names=CLASS_NAMES) -> dict | None:
     """The members' mean size calibration: per class, the mean of each member's ``(l, w, h)`` factors, a member
     without one for the class counting as ``(1, 1, 1)``; None when no member is calibrated.
