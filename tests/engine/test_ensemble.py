@@ -1,5 +1,5 @@
 """Ensemble checkpoints (``centerloc3d ensemble``): the members' mean maps, the same detections for a model with
-itself, eval / predict / export reading them as any checkpoint, the mean size calibration, refusals."""
+itself, eval / predict / export (ONNX, INT8) reading them as any checkpoint, the mean size calibration, refusals."""
 import json
 import subprocess
 import sys
@@ -162,3 +162,39 @@ def test_an_ensemble_cannot_be_fine_tuned(pair, tmp_path, train_config_text):
     cfg = tmp_path / "cfg.yaml"
     cfg.write_text(train_config_text(pair.root, epochs=1, frozen=0, steps=1))
     assert main(["train", "--config", str(cfg), "--out", str(tmp_path / "run"), "--init-from", str(out)]) == 2
+
+
+def test_int8_export_of_an_ensemble_stays_close_to_its_float_maps(pair, small_dataset):
+    pytest.importorskip("onnxruntime")
+    from centerloc3d.engine.onnx_export import OnnxRuntimeRunner
+
+    out = pair.tmp / "q_ab.pt"
+    write_ensemble([pair.a, pair.b], out)
+    _, calib = small_dataset("ensqcalib", 4, seed=7, tilt=0.30, along=60)  # other frames of a scene like the members'
+    int8 = pair.tmp / "ab_int8.onnx"
+    r = cli("export", "--checkpoint", out, "--format", "onnx", "--int8", "--calib-data", calib, "--calib-frames", 4,
+            "--out", int8)
+    assert r.returncode == 0, r.stderr
+    import cv2
+
+    from centerloc3d.data.dataset import normalize_image
+    from centerloc3d.data.transforms import to_input_size
+    from centerloc3d.engine.inference import _bare_sample
+
+    ensemble, _ = load_model(out)
+    runner = OnnxRuntimeRunner(int8)
+    pred = Predictor.from_checkpoint(out)
+    worst = {}
+    for path in pair.images:  # the frames' network inputs (INT8 ranges are calibrated on such frames, not on noise)
+        image = np.ascontiguousarray(cv2.imread(str(path))[..., ::-1])
+        sample = to_input_size(_bare_sample(image, np.eye(3, 4)), pred.input_size, pred.resize, pred.crop)
+        x = normalize_image(sample.image)[None]
+        with torch.no_grad():
+            ref = ensemble(x)
+        got = runner(x)
+        for key, value in ref.items():
+            worst[key] = max(worst.get(key, 0.0), float((got[key] - value).abs().max()))
+    # measured: max |int8 - float| heatmap 1.4e-3, offset 1.2e-2, vertex 1.3e-2, size 1.6e-2 (as one network's in
+    # tests/engine/test_quantize.py); the same bounds as there
+    assert worst["heatmap"] < 0.01, worst
+    assert worst["offset"] < 0.08 and worst["vertex"] < 0.08 and worst["size"] < 0.08, worst
