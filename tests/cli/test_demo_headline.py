@@ -1,0 +1,25 @@
+"""scripts/demo.py's headline of an evaluation: the figures of metrics.json, and a model that matched nothing."""
+import numpy as np
+
+from centerloc3d.metrics.report import evaluate, write_report
+
+
+def _metrics(tmp_path, detections):
+    truth = {"cls": [0], "boxes3d": [[0.0, 30.0, 0.75, 4.4, 1.8, 1.5, 0.0]], "boxes2d": [[900.0, 500.0, 120.0, 90.0]]}
+    result = evaluate([detections], [truth], {"s": (60.0, 20.0)}, ["s"])  # the region (D_ry, D_rx), m
+    out = tmp_path / str(len(detections["cls"]))
+    write_report(result, out)  # as `centerloc3d eval` writes it (no match: P_loc null)
+    return out / "metrics.json"
+
+
+def test_the_headline_prints_the_localisation_of_a_match_and_says_when_nothing_matched(tmp_path, script, capsys):
+    demo = script("demo")
+    exact = {"cls": [0], "scores": [0.9], "boxes3d": [[0.0, 30.0, 0.75, 4.4, 1.8, 1.5, 0.0]],
+             "boxes2d": [[900.0, 500.0, 120.0, 90.0]]}
+    m = demo.headline("exact", _metrics(tmp_path, exact))
+    out = capsys.readouterr().out
+    assert m["P_loc"] == 1.0 and "P_loc     1.0000  (E_loc 0.000 m)" in out
+    nothing = {"cls": np.zeros(0), "scores": np.zeros(0), "boxes3d": np.zeros((0, 7)), "boxes2d": np.zeros((0, 4))}
+    m = demo.headline("nothing", _metrics(tmp_path, nothing))
+    out = capsys.readouterr().out
+    assert m["P_loc"] is None and "P_loc, P_dim: no detection matched a vehicle" in out and "AP3D@0.5  0.000" in out
