@@ -42,6 +42,13 @@ def sh(*args) -> None:
     subprocess.run([str(a) for a in args], check=True, cwd=ROOT)
 
 
+def train_run(bindir: Path, config: Path, run: Path, *options) -> Path:
+    """``centerloc3d train --config config --out run [options]``, resumed when ``run/last.pt`` exists; ``run/best.pt``."""
+    resume = ["--resume"] if (run / "last.pt").exists() else []
+    sh(bindir / "centerloc3d", "train", "--config", config, "--out", run, *options, *resume)
+    return run / "best.pt"
+
+
 def lane_line_points(scene) -> tuple[list, list, list]:
     """Image points of two lane lines and of one dash period, from the scene's marking geometry.
 
@@ -219,8 +226,7 @@ def main(argv=None) -> int:
         sh(bindir / "simgen", "check", OUT / "selection")
     print(f"== 4. training ({CONFIG.name})", flush=True)
     run = OUT / "train"
-    resume = ["--resume"] if (run / "last.pt").exists() else []
-    sh(bindir / "centerloc3d", "train", "--config", config, "--out", run, *resume)
+    train_run(bindir, config, run)
     t_train = time.time()
     print("== 5. metrics: the val split (selection), then the held-out test set (once)", flush=True)
     sh(bindir / "centerloc3d", "eval", "--checkpoint", run / "best.pt", "--data", OUT / "data", "--split", "val",

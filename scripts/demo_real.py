@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from demo import ROOT, headline, sh  # noqa: E402  (scripts/ is not a package)
+from demo import ROOT, headline, sh, train_run  # noqa: E402  (scripts/ is not a package)
 
 OUT = ROOT / "runs" / "demo-real"
 CONFIG = ROOT / "configs" / "demo_real.yaml"
@@ -559,11 +559,8 @@ def main(argv=None) -> int:
           flush=True)
     round0_members = []
     for i in range(args.draws):
-        round0 = OUT / ("train_synthetic" if i == 0 else f"train_synthetic_draw{i}")
-        resume = ["--resume"] if (round0 / "last.pt").exists() else []
         config = train_config("round0" if i == 0 else f"round0_draw{i}", None, args.cpu_bf16, draw_override(args.override, i))
-        sh(bindir / "centerloc3d", "train", "--config", config, "--out", round0, *resume)
-        round0_members.append(round0 / "best.pt")
+        round0_members.append(train_run(bindir, config, OUT / ("train_synthetic" if i == 0 else f"train_synthetic_draw{i}")))
     best = round0_members[0] if args.draws == 1 else ensemble(bindir, round0_members, OUT / "train_synthetic_ensemble")
     t_train = time.time()
     calib = official_calibration()
@@ -587,12 +584,10 @@ def main(argv=None) -> int:
     if args.lift_frames or not args.no_pseudo:
         round1_members = []
         for i, init in enumerate(round0_members):
-            round1 = OUT / ("train" if args.draws == 1 else f"train_draw{i}")
-            resume = ["--resume"] if (round1 / "last.pt").exists() else []
             config = train_config("round1" if args.draws == 1 else f"round1_draw{i}", real_source, args.cpu_bf16,
                                   draw_override(args.override, i))
-            sh(bindir / "centerloc3d", "train", "--config", config, "--out", round1, "--init-from", init, *resume)
-            round1_members.append(round1 / "best.pt")
+            round1_members.append(train_run(bindir, config, OUT / ("train" if args.draws == 1 else f"train_draw{i}"),
+                                            "--init-from", init))
         final = round1_members[0] if args.draws == 1 else ensemble(bindir, round1_members, OUT / "train")
         of_draws = "" if args.draws == 1 else f", ensemble of {args.draws} draws"
         rounds = {"round0": (f"round 0 (synthetic only){of_draws}", best), "round1": (f"{round1_name}{of_draws}", final)}

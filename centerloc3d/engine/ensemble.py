@@ -25,7 +25,7 @@ from ..constants import CLASS_NAMES
 from ..decode import size_scale_matrix
 from ..io.files import file_digest
 from .checkpoint import ENSEMBLE_KEY, is_ensemble, save_checkpoint
-from .inference import input_settings, training_state
+from .inference import input_settings, model_section, training_state
 
 __all__ = ["mean_size_scale", "write_ensemble"]
 
@@ -46,13 +46,9 @@ def mean_size_scale(scales, class_names=CLASS_NAMES) -> dict | None:
     return {name: [float(v) for v in mean[i]] for i, name in enumerate(class_names) if name in calibrated}
 
 
-def _model_section(cfg: dict) -> dict:
-    return {k: v for k, v in (cfg.get("model") or {}).items() if k != "pretrained"}
-
-
 def _check_members(paths: list[Path], states: list[dict]) -> None:
     """Every member a plain training checkpoint of the first's architecture and input; errors name file and key."""
-    first_model, first_input = _model_section(states[0]["config"]), input_settings(states[0]["config"].get("data", {}))
+    first_model, first_input = model_section(states[0]["config"]), input_settings(states[0]["config"].get("data", {}))
     first_anchor = states[0]["config"].get("eval", {}).get("size_anchor", "bottom")
     for path, state in zip(paths, states):
         if is_ensemble(state):
@@ -60,7 +56,7 @@ def _check_members(paths: list[Path], states: list[dict]) -> None:
                              f"pass its members' checkpoints instead")
     for path, state in zip(paths[1:], states[1:]):
         cfg = state["config"]
-        model = _model_section(cfg)
+        model = model_section(cfg)
         for key in sorted(set(model) | set(first_model)):
             if model.get(key) != first_model.get(key):
                 raise ValueError(f"{path}: model.{key} is {model.get(key)!r}, {paths[0]} has {first_model.get(key)!r}: "

@@ -32,10 +32,16 @@ def training_state(checkpoint) -> dict:
     return state
 
 
+def model_section(config: dict) -> dict:
+    """A training config's ``model`` section without ``pretrained`` (the architecture; the weights come from the
+    checkpoint)."""
+    return {k: v for k, v in (config.get("model") or {}).items() if k != "pretrained"}
+
+
 def model_from_state(state: dict, device: str | torch.device = "cpu") -> CenterLoc3D | CenterLoc3DEnsemble:
     """The network of a :func:`training_state`, in eval mode on ``device`` (an ensemble checkpoint's:
     a :class:`~centerloc3d.model.ensemble.CenterLoc3DEnsemble` of its members)."""
-    model_cfg = {k: v for k, v in state["config"].get("model", {}).items() if k != "pretrained"}
+    model_cfg = model_section(state["config"])
     if is_ensemble(state):
         model = CenterLoc3DEnsemble([CenterLoc3D.from_config(model_cfg)
                                      for _ in range(int(state[ENSEMBLE_KEY]["members"]))])
