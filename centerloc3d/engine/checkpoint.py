@@ -42,6 +42,16 @@ def _tuples(x):
     return tuple(_tuples(v) for v in x) if isinstance(x, (list, tuple)) else x
 
 
+#: what ``best.pt`` keeps of a training state: the weights validated and what reads them (predict, eval,
+#: export, ``--init-from``, ensembles); resuming reads ``last.pt``, the only file with the optimiser's state
+BEST_KEYS = ("model", "config", "epoch", "step", "best")
+
+
+def best_state(state: dict) -> dict:
+    """The inference part of a training state (:data:`BEST_KEYS`): a third of its size with Adam's moments left out."""
+    return {k: state[k] for k in BEST_KEYS if k in state}
+
+
 def save_checkpoint(path, state: dict) -> None:
     """``torch.save`` to a temporary file, then rename: a killed run never leaves a partial checkpoint."""
     with atomic_path(path) as tmp:

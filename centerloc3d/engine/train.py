@@ -43,8 +43,8 @@ from tqdm import tqdm
 from ..data.dataset import Source, SVLD3DDataset, collate
 from ..losses import CenterLoc3DLoss
 from ..model import CenterLoc3D, freeze_backbone
-from .checkpoint import (ENSEMBLE_KEY, is_ensemble, load_checkpoint, model_state, rng_state, save_checkpoint,
-                         set_rng_state)
+from .checkpoint import (ENSEMBLE_KEY, best_state, is_ensemble, load_checkpoint, model_state, rng_state,
+                         save_checkpoint, set_rng_state)
 from .config import TrainConfig
 from .precision import describe as describe_precision
 from .precision import training_precision
@@ -456,7 +456,7 @@ class Trainer:
                 state = self.state()
                 save_checkpoint(self.out / "last.pt", state)
                 if improved:
-                    save_checkpoint(self.out / "best.pt", state)
+                    save_checkpoint(self.out / "best.pt", best_state(state))
                 if self.progress:
                     tqdm.write(f"epoch {self.epoch + 1}/{s.epochs}: train {train_loss:.4f}  val {val_loss:.4f}  "
                                f"lr {lr:.1e}{'  (best)' if improved else ''}")

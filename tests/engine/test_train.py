@@ -88,6 +88,11 @@ def test_two_epochs_write_checkpoints_logs_and_tensorboard(make_config, tmp_path
     assert any((out / "tensorboard").iterdir())
     state = load_checkpoint(out / "last.pt")
     assert state["epoch"] == 1 and set(state) >= {"model", "optimizer", "scheduler", "rng", "config"}
+    best = load_checkpoint(out / "best.pt")  # the weights of the best epoch, without what only resuming needs
+    assert set(best) == {"model", "config", "epoch", "step", "best"}
+    assert (out / "best.pt").stat().st_size < 0.4 * (out / "last.pt").stat().st_size  # Adam's two moments left out
+    if best["epoch"] == state["epoch"]:
+        assert all(torch.equal(v, state["model"][k]) for k, v in best["model"].items())
     losses = step_losses(out)
     assert len(losses) == 4 and all(v == v for v in losses.values())  # 2 epochs x 2 steps, finite
 
