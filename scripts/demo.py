@@ -38,8 +38,13 @@ REAL = ROOT.parent / "shared" / "reference"
 
 
 def sh(*args) -> None:
-    print("$", " ".join(str(a).replace(str(ROOT) + "/", "") for a in args), flush=True)
-    subprocess.run([str(a) for a in args], check=True, cwd=ROOT)
+    """Run one step of the demo; a failing step ends the demo with its command and exit status (the step has
+    printed its own error above), not a traceback of this script."""
+    shown = " ".join(str(a).replace(str(ROOT) + "/", "") for a in args)
+    print("$", shown, flush=True)
+    done = subprocess.run([str(a) for a in args], cwd=ROOT)
+    if done.returncode != 0:
+        raise SystemExit(f"demo stopped: this step failed with exit status {done.returncode}: {shown}")
 
 
 def train_run(bindir: Path, config: Path, run: Path, *options) -> Path:

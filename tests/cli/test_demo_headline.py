@@ -1,5 +1,9 @@
-"""scripts/demo.py's headline of an evaluation: the figures of metrics.json, and a model that matched nothing."""
+"""scripts/demo.py: the headline of an evaluation (the figures of metrics.json, a model that matched nothing) and a
+failing step."""
+import sys
+
 import numpy as np
+import pytest
 
 from centerloc3d.metrics.report import evaluate, write_report
 
@@ -23,3 +27,12 @@ def test_the_headline_prints_the_localisation_of_a_match_and_says_when_nothing_m
     m = demo.headline("nothing", _metrics(tmp_path, nothing))
     out = capsys.readouterr().out
     assert m["P_loc"] is None and "P_loc, P_dim: no detection matched a vehicle" in out and "AP3D@0.5  0.000" in out
+
+
+def test_a_failing_step_stops_the_demo_naming_the_command_and_its_status(script, capsys):
+    demo = script("demo")
+    demo.sh(sys.executable, "-c", "pass")  # a step that succeeds returns
+    with pytest.raises(SystemExit) as stop:
+        demo.sh(sys.executable, "-c", "import sys; sys.exit(3)")
+    assert "exit status 3" in str(stop.value) and "sys.exit(3)" in str(stop.value)
+    assert "$ " in capsys.readouterr().out  # each step's command is printed before it runs
