@@ -190,6 +190,13 @@ def headline(result: dict) -> str:
     pick = lambda k, m: a.get(k, {}).get(m, float("nan")) if isinstance(a.get(k), dict) else float("nan")
     return (f"AP3D@0.5 {pick('AP3D@0.5', '11point'):.3f} (11-pt) / {pick('AP3D@0.5', 'all'):.3f} (all-pt), "
             f"AP3D@0.7 {pick('AP3D@0.7', '11point'):.3f} / {pick('AP3D@0.7', 'all'):.3f}, "
-            f"AP2D@0.7 {pick('AP2D@0.7', 'all'):.3f}, P_loc {a.get('P_loc', float('nan')):.4f}, "
-            f"P_dim {a.get('P_dim', float('nan')):.4f}, E_loc {a.get('E_loc', float('nan')):.3f} m, "
+            f"AP2D@0.7 {pick('AP2D@0.7', 'all'):.3f}, {_localisation(a)}, "
             f"{result['settings'].get('fps', float('nan')):.1f} FPS")
+
+
+def _localisation(a: dict) -> str:
+    """``P_loc, P_dim, E_loc`` of the matched detections, or that none matched (no figure to give, not NaN)."""
+    p_loc = a.get("P_loc")
+    if p_loc is None or p_loc != p_loc:
+        return "P_loc / P_dim / E_loc: no detection matched a vehicle"
+    return f"P_loc {p_loc:.4f}, P_dim {a['P_dim']:.4f}, E_loc {a['E_loc']:.3f} m"
