@@ -1,4 +1,5 @@
-"""``centerloc3d info``: what this machine offers, and what a training config will do on it."""
+"""``centerloc3d info``: what this machine offers, and what a training config will do on it; or what a checkpoint
+holds (``--checkpoint``)."""
 from __future__ import annotations
 
 
@@ -11,6 +12,9 @@ def add_parser(sub) -> None:
                                    "(1 warm-up + 3 timed steps of the trainer's own step per schedule phase), with the "
                                    "run's estimated duration when its training data is present.")
     p.add_argument("--config", default=None, help="training config YAML to estimate (configs/*.yaml)")
+    p.add_argument("--checkpoint", default=None,
+                   help="instead of the machine: what this checkpoint holds (kind, training, network, input, "
+                        "operating point, size calibration, ensemble members)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--render-timeout", type=float, default=60.0, help="seconds each render check may take (default 60)")
     p.add_argument("--no-render", action="store_true", help="skip the EGL / OSMesa checks")
@@ -25,6 +29,14 @@ def run(args) -> int:
 
     from ..engine.machine_info import format_info, machine_info
 
+    if args.checkpoint is not None:
+        if args.config is not None:
+            raise ValueError("--checkpoint and --config: give one (a checkpoint's summary, or the machine with a config)")
+        from ..engine.checkpoint_summary import format_summary, summarise_checkpoint
+
+        summary = summarise_checkpoint(args.checkpoint)
+        print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+        return 0
     if args.repeat < 1 or args.warmup < 0:
         raise ValueError(f"--repeat must be >= 1 and --warmup >= 0, got {args.repeat} and {args.warmup}")
     try:
