@@ -49,7 +49,7 @@ BEST_KEYS = ("model", "config", "epoch", "step", "best")
 
 def best_state(state: dict) -> dict:
     """The inference part of a training state (:data:`BEST_KEYS`): a third of its size with Adam's moments left out."""
-    return {k: state[k] for k in BEST_KEYS if k in state}
+    return {k: state[k] for k in BEST_KEYS}
 
 
 def save_checkpoint(path, state: dict) -> None:

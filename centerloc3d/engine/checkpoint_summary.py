@@ -21,14 +21,13 @@ def summarise_checkpoint(path) -> dict:
     ev = config.get("eval") or {}
     kind = "ensemble" if is_ensemble(state) else "training state" if "optimizer" in state else "weights"
     summary = {
-        "path": str(path), "bytes": path.stat().st_size, "kind": kind, "resumable": "optimizer" in state,
+        "path": str(path), "bytes": path.stat().st_size, "kind": kind,
         "epochs_trained": None if state.get("epoch") is None else int(state["epoch"]) + 1,
         "steps": state.get("step"), "best_val_loss": state.get("best"), "seed": config.get("seed"),
         "model": model_section(config),
         "weights": int(sum(t.numel() for t in state["model"].values())),
         "input": input_settings(config.get("data") or {}),
         "trained_on": [s.get("root") for s in (config.get("data") or {}).get("train") or [] if isinstance(s, dict)],
-        "cpu_bf16": (config.get("schedule") or {}).get("cpu_bf16"),
         "operating_point": {"predict_threshold": ev.get("predict_threshold"), "max_distance": ev.get("max_distance"),
                             "placement": ev.get("placement")},
         "size_scale": ev.get("size_scale"), "size_anchor": ev.get("size_anchor"),
@@ -40,7 +39,7 @@ def summarise_checkpoint(path) -> dict:
             "reference": calibration.get("reference"), "frames": calibration.get("frames"),
             "classes": {name: {"detected": c.get("detected"), "factors": c.get("factors"), "why": c.get("why")}
                         for name, c in (calibration.get("classes") or {}).items()}}
-    if is_ensemble(state):
+    if kind == "ensemble":
         record = state[ENSEMBLE_KEY]
         summary["ensemble"] = {"members": int(record["members"]), "sources": list(record.get("sources") or [])}
     return summary
